@@ -1,0 +1,42 @@
+cmake_minimum_required(VERSION 3.18)
+project(locomo VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+# Never -march=native: Eigen's alignment must match the prebuilt libpinocchio (segfaults otherwise).
+set(CMAKE_CXX_FLAGS_RELEASE "-O2 -DNDEBUG")
+
+# Python, nanobind and Pinocchio all come from the active Python environment (PyPI wheels).
+find_package(Python 3.9 COMPONENTS Interpreter Development.Module REQUIRED)
+execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+                OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
+execute_process(COMMAND "${Python_EXECUTABLE}" -c
+                "import os,sys; print(next(p for p in (os.path.join(d,'cmeel.prefix') for d in sys.path) if os.path.isdir(p)))"
+                OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE CMEEL_PREFIX RESULT_VARIABLE cmeel_rc)
+if(NOT cmeel_rc EQUAL 0 OR NOT EXISTS "${CMEEL_PREFIX}")
+  message(FATAL_ERROR "cmeel prefix not found: install pin, libpinocchio[build] and cmeel-eigen in this environment")
+endif()
+list(PREPEND CMAKE_PREFIX_PATH "${CMEEL_PREFIX}")
+find_package(nanobind CONFIG REQUIRED)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+
+# Core: only Eigen. Each source group is one translation unit (few TUs keep builds short).
+add_library(locomo_core STATIC cpp/src/core.cpp cpp/src/solvers.cpp)
+target_include_directories(locomo_core PUBLIC cpp/include)
+target_link_libraries(locomo_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
+target_compile_definitions(locomo_core PUBLIC EIGEN_DONT_PARALLELIZE)
+target_compile_options(locomo_core PRIVATE -Wall -Wextra)
+
+nanobind_add_module(_core NB_STATIC bindings/module.cpp bindings/core.cpp)
+target_link_libraries(_core PRIVATE locomo_core)
+install(TARGETS _core LIBRARY DESTINATION locomo)
+
+# Counts heap allocations (LD_PRELOAD) for the no-allocation tests.
+add_library(locomo_alloc_counter SHARED tests/support/alloc_counter.c)
+target_link_libraries(locomo_alloc_counter PRIVATE ${CMAKE_DL_LIBS})
+install(TARGETS locomo_alloc_counter LIBRARY DESTINATION locomo)

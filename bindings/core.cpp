@@ -1,0 +1,380 @@
+// Bindings of the core: states, activations, residuals, costs, actions, problem, solvers.
+#include <dlfcn.h>
+#include <nanobind/eigen/dense.h>
+#include <nanobind/nanobind.h>
+#include <nanobind/stl/shared_ptr.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/vector.h>
+
+#include "locomo/core/integrator.hpp"
+#include "locomo/core/models.hpp"
+#include "locomo/core/solvers.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using namespace locomo;
+
+namespace {
+
+Argument parse_argument(const std::string& wrt) {
+  if (wrt == "first") return Argument::first;
+  if (wrt == "second") return Argument::second;
+  throw std::invalid_argument("wrt must be 'first' or 'second', got '" + wrt + "'");
+}
+
+void check_x(const State& s, const VecRef& x, const char* name = "x") { check_size(name, x.size(), s.nx()); }
+void check_dx(const State& s, const VecRef& dx, const char* name = "dx") { check_size(name, dx.size(), s.ndx()); }
+
+template <class Model, class Data>
+void check_data(const Model& m, const Data& d) {
+  if (d.Lx.size() != m.state()->ndx() || d.Lu.size() != m.nu())
+    throw std::invalid_argument("data was not created by this model (use model.createData())");
+}
+
+/// Heap allocations made by fn(), counted by the LD_PRELOAD-ed counter (-1 if it is not loaded).
+template <class F>
+long count_allocations(F&& fn) {
+  using Fn = long (*)();
+  auto start = reinterpret_cast<Fn>(dlsym(RTLD_DEFAULT, "locomo_alloc_start"));
+  auto stop = reinterpret_cast<Fn>(dlsym(RTLD_DEFAULT, "locomo_alloc_stop"));
+  if (!start || !stop) return -1;
+  start();
+  fn();
+  return stop();
+}
+
+}  // namespace
+
+void bind_core(nb::module_& m) {
+  // ------------------------------------------------------------ states
+  nb::class_<State>(m, "State")
+      .def_prop_ro("nx", &State::nx)
+      .def_prop_ro("ndx", &State::ndx)
+      .def_prop_ro("nq", &State::nq)
+      .def_prop_ro("nv", &State::nv)
+      .def("zero", &State::zero)
+      .def("rand", &State::rand)
+      .def("integrate", [](const State& s, const VecRef& x, const VecRef& dx) {
+        check_x(s, x);
+        check_dx(s, dx);
+        VectorXd out(s.nx());
+        s.integrate(x, dx, out);
+        return out;
+      }, "x"_a, "dx"_a, "x ⊕ dx")
+      .def("diff", [](const State& s, const VecRef& x0, const VecRef& x1) {
+        check_x(s, x0, "x0");
+        check_x(s, x1, "x1");
+        VectorXd out(s.ndx());
+        s.diff(x0, x1, out);
+        return out;
+      }, "x0"_a, "x1"_a, "x1 ⊖ x0")
+      .def("Jintegrate", [](const State& s, const VecRef& x, const VecRef& dx, const std::string& wrt) {
+        check_x(s, x);
+        check_dx(s, dx);
+        MatrixXd J = MatrixXd::Zero(s.ndx(), s.ndx());
+        s.Jintegrate(x, dx, J, parse_argument(wrt));
+        return J;
+      }, "x"_a, "dx"_a, "wrt"_a = "first")
+      .def("Jdiff", [](const State& s, const VecRef& x0, const VecRef& x1, const std::string& wrt) {
+        check_x(s, x0, "x0");
+        check_x(s, x1, "x1");
+        MatrixXd J = MatrixXd::Zero(s.ndx(), s.ndx());
+        s.Jdiff(x0, x1, J, parse_argument(wrt));
+        return J;
+      }, "x0"_a, "x1"_a, "wrt"_a = "first");
+  nb::class_<StateVector, State>(m, "StateVector").def(nb::init<int, int>(), "nx"_a, "nv"_a = -1);
+
+  // ------------------------------------------------------------ activations
+  nb::class_<ActivationData>(m, "ActivationData")
+      .def_ro("a", &ActivationData::a)
+      .def_ro("Ar", &ActivationData::Ar)
+      .def_ro("Arr", &ActivationData::Arr);
+  nb::class_<Activation>(m, "Activation")
+      .def_prop_ro("nr", &Activation::nr)
+      .def("createData", &Activation::createData)
+      .def("calc", [](const Activation& a, ActivationData& d, const VecRef& r) {
+        check_size("r", r.size(), a.nr());
+        a.calc(d, r);
+      }, "data"_a, "r"_a)
+      .def("calcDiff", [](const Activation& a, ActivationData& d, const VecRef& r) {
+        check_size("r", r.size(), a.nr());
+        a.calcDiff(d, r);
+      }, "data"_a, "r"_a);
+  nb::class_<ActivationQuadratic, Activation>(m, "ActivationQuadratic").def(nb::init<int>(), "nr"_a);
+  nb::class_<ActivationWeightedQuadratic, Activation>(m, "ActivationWeightedQuadratic")
+      .def(nb::init<const VecRef&>(), "weights"_a)
+      .def_prop_ro("weights", &ActivationWeightedQuadratic::weights);
+  nb::class_<ActivationQuadraticBarrier, Activation>(m, "ActivationQuadraticBarrier")
+      .def(nb::init<const VecRef&, const VecRef&>(), "lb"_a, "ub"_a)
+      .def_prop_ro("lb", &ActivationQuadraticBarrier::lb)
+      .def_prop_ro("ub", &ActivationQuadraticBarrier::ub);
+  nb::class_<ActivationWeightedQuadraticBarrier, Activation>(m, "ActivationWeightedQuadraticBarrier")
+      .def(nb::init<const VecRef&, const VecRef&, const VecRef&>(), "lb"_a, "ub"_a, "weights"_a);
+  nb::class_<ActivationSmoothAbs, Activation>(m, "ActivationSmoothAbs").def(nb::init<int, double>(), "nr"_a, "eps"_a = 1.);
+
+  // ------------------------------------------------------------ residuals and costs
+  nb::class_<DataCollector>(m, "DataCollector");
+  nb::class_<ResidualData>(m, "ResidualData")
+      .def_ro("r", &ResidualData::r)
+      .def_ro("Rx", &ResidualData::Rx)
+      .def_ro("Ru", &ResidualData::Ru);
+  nb::class_<Residual>(m, "Residual")
+      .def_prop_ro("nr", &Residual::nr)
+      .def_prop_ro("nu", &Residual::nu)
+      .def_prop_ro("state", &Residual::state)
+      .def_prop_ro("q_dependent", &Residual::q_dependent)
+      .def_prop_ro("v_dependent", &Residual::v_dependent)
+      .def_prop_ro("u_dependent", &Residual::u_dependent)
+      .def("createData", [](const Residual& r) { return r.createData(nullptr); },
+           "Data for a residual that reads no shared data (multibody residuals are evaluated through their model)");
+  nb::class_<ResidualState, Residual>(m, "ResidualState")
+      .def(nb::init<std::shared_ptr<State>, const VecRef&, int>(), "state"_a, "reference"_a, "nu"_a)
+      .def_prop_ro("reference", &ResidualState::reference);
+  nb::class_<ResidualControl, Residual>(m, "ResidualControl")
+      .def(nb::init<std::shared_ptr<State>, const VecRef&>(), "state"_a, "reference"_a)
+      .def_prop_ro("reference", &ResidualControl::reference);
+  m.def("residual_calc", [](const Residual& r, ResidualData& d, const VecRef& x, const VecRef& u, bool diff) {
+    check_x(*r.state(), x);
+    check_size("u", u.size(), r.nu());
+    if (diff) r.calcDiff(d, x, u); else r.calc(d, x, u);
+  }, "residual"_a, "data"_a, "x"_a, "u"_a, "diff"_a = false);
+
+  nb::class_<CostSumData>(m, "CostSumData")
+      .def_ro("cost", &CostSumData::cost)
+      .def_ro("Lx", &CostSumData::Lx)
+      .def_ro("Lu", &CostSumData::Lu)
+      .def_ro("Lxx", &CostSumData::Lxx)
+      .def_ro("Lxu", &CostSumData::Lxu)
+      .def_ro("Luu", &CostSumData::Luu);
+  nb::class_<CostTerm>(m, "CostTerm")
+      .def_ro("name", &CostTerm::name)
+      .def_ro("residual", &CostTerm::residual)
+      .def_ro("activation", &CostTerm::activation)
+      .def_ro("weight", &CostTerm::weight)
+      .def_ro("active", &CostTerm::active);
+  nb::class_<CostSum>(m, "CostSum")
+      .def(nb::init<std::shared_ptr<State>, int>(), "state"_a, "nu"_a)
+      .def("add", &CostSum::add, "name"_a, "residual"_a, "weight"_a, "activation"_a = nullptr, "active"_a = true)
+      .def("remove", &CostSum::remove, "name"_a)
+      .def("set_active", &CostSum::set_active, "name"_a, "active"_a)
+      .def("set_weight", &CostSum::set_weight, "name"_a, "weight"_a)
+      .def("__contains__", &CostSum::has)
+      .def("__getitem__", &CostSum::get, nb::rv_policy::copy)
+      .def("__len__", [](const CostSum& c) { return c.terms().size(); })
+      .def_prop_ro("names", &CostSum::names)
+      .def_prop_ro("nu", &CostSum::nu)
+      .def_prop_ro("state", &CostSum::state)
+      .def("term_cost", &CostSum::term_cost, "data"_a, "name"_a);
+
+  // ------------------------------------------------------------ action models
+  nb::class_<ActionData>(m, "ActionData")
+      .def_ro("xnext", &ActionData::xnext)
+      .def_ro("cost", &ActionData::cost)
+      .def_ro("Fx", &ActionData::Fx)
+      .def_ro("Fu", &ActionData::Fu)
+      .def_ro("Lx", &ActionData::Lx)
+      .def_ro("Lu", &ActionData::Lu)
+      .def_ro("Lxx", &ActionData::Lxx)
+      .def_ro("Lxu", &ActionData::Lxu)
+      .def_ro("Luu", &ActionData::Luu)
+      .def_ro("g", &ActionData::g)
+      .def_ro("h", &ActionData::h)
+      .def_ro("Gx", &ActionData::Gx)
+      .def_ro("Gu", &ActionData::Gu)
+      .def_ro("Hx", &ActionData::Hx)
+      .def_ro("Hu", &ActionData::Hu);
+  nb::class_<ActionModel>(m, "ActionModel")
+      .def_prop_ro("state", &ActionModel::state)
+      .def_prop_ro("nu", &ActionModel::nu)
+      .def_prop_ro("ng", &ActionModel::ng)
+      .def_prop_ro("nh", &ActionModel::nh)
+      .def("createData", &ActionModel::createData)
+      .def("calc", [](const ActionModel& a, ActionData& d, const VecRef& x, std::optional<VectorXd> u) {
+        check_data(a, d);
+        check_x(*a.state(), x);
+        if (u) {
+          check_size("u", u->size(), a.nu());
+          a.calc(d, x, *u);
+        } else {
+          a.calc(d, x);
+        }
+      }, "data"_a, "x"_a, "u"_a = nb::none(), "Running node with u, terminal node without.")
+      .def("calcDiff", [](const ActionModel& a, ActionData& d, const VecRef& x, std::optional<VectorXd> u) {
+        check_data(a, d);
+        check_x(*a.state(), x);
+        if (u) {
+          check_size("u", u->size(), a.nu());
+          a.calcDiff(d, x, *u);
+        } else {
+          a.calcDiff(d, x);
+        }
+      }, "data"_a, "x"_a, "u"_a = nb::none())
+      .def("quasi_static", [](const ActionModel& a, ActionData& d, const VecRef& x, int max_iter, double tol) {
+        check_data(a, d);
+        a.state()->check_state("x", x);
+        VectorXd u = VectorXd::Zero(a.nu());
+        a.quasiStatic(d, u, x, max_iter, tol);
+        return u;
+      }, "data"_a, "x"_a, "max_iter"_a = 10, "tolerance"_a = 1e-9)
+      .def("set_control_bounds", &ActionModel::set_control_bounds, "lb"_a, "ub"_a)
+      .def_prop_ro("u_lb", &ActionModel::u_lb)
+      .def_prop_ro("u_ub", &ActionModel::u_ub)
+      .def_prop_ro("has_control_bounds", &ActionModel::has_control_bounds);
+  nb::class_<ActionModelUnicycle, ActionModel>(m, "ActionModelUnicycle")
+      .def(nb::init<double, double, double>(), "dt"_a = 0.1, "state_weight"_a = 10., "control_weight"_a = 1.)
+      .def_prop_ro("dt", &ActionModelUnicycle::dt);
+  nb::class_<ActionModelLQR, ActionModel>(m, "ActionModelLQR")
+      .def(nb::init<const MatRef&, const MatRef&, const MatRef&, const MatRef&, const MatRef&, const VecRef&,
+                    const VecRef&, const VecRef&>(),
+           "A"_a, "B"_a, "Q"_a, "R"_a, "N"_a, "f"_a, "q"_a, "r"_a)
+      .def_static("random", &ActionModelLQR::random, "nx"_a, "nu"_a, "seed"_a = 0)
+      .def_prop_ro("A", &ActionModelLQR::A)
+      .def_prop_ro("B", &ActionModelLQR::B);
+
+  nb::class_<DifferentialActionData>(m, "DifferentialActionData")
+      .def_ro("xout", &DifferentialActionData::xout)
+      .def_ro("cost", &DifferentialActionData::cost)
+      .def_ro("Fx", &DifferentialActionData::Fx)
+      .def_ro("Fu", &DifferentialActionData::Fu)
+      .def_ro("Lx", &DifferentialActionData::Lx)
+      .def_ro("Lu", &DifferentialActionData::Lu)
+      .def_ro("Lxx", &DifferentialActionData::Lxx)
+      .def_ro("Lxu", &DifferentialActionData::Lxu)
+      .def_ro("Luu", &DifferentialActionData::Luu)
+      .def_ro("costs", &DifferentialActionData::costs);
+  nb::class_<DifferentialActionModel>(m, "DifferentialActionModel")
+      .def_prop_ro("state", &DifferentialActionModel::state)
+      .def_prop_ro("nu", &DifferentialActionModel::nu)
+      .def_prop_ro("costs", &DifferentialActionModel::costs)
+      .def("createData", &DifferentialActionModel::createData)
+      .def("calc", [](const DifferentialActionModel& a, DifferentialActionData& d, const VecRef& x,
+                      std::optional<VectorXd> u) {
+        check_data(a, d);
+        check_x(*a.state(), x);
+        if (u) {
+          check_size("u", u->size(), a.nu());
+          a.calc(d, x, *u);
+        } else {
+          a.calc(d, x);
+        }
+      }, "data"_a, "x"_a, "u"_a = nb::none())
+      .def("calcDiff", [](const DifferentialActionModel& a, DifferentialActionData& d, const VecRef& x,
+                          std::optional<VectorXd> u) {
+        check_data(a, d);
+        check_x(*a.state(), x);
+        if (u) {
+          check_size("u", u->size(), a.nu());
+          a.calcDiff(d, x, *u);
+        } else {
+          a.calcDiff(d, x);
+        }
+      }, "data"_a, "x"_a, "u"_a = nb::none())
+      .def("set_control_bounds", &DifferentialActionModel::set_control_bounds, "lb"_a, "ub"_a)
+      .def_prop_ro("u_lb", &DifferentialActionModel::u_lb)
+      .def_prop_ro("u_ub", &DifferentialActionModel::u_ub);
+  nb::class_<DifferentialActionModelCartpole, DifferentialActionModel>(m, "DifferentialActionModelCartpole")
+      .def(nb::init<std::shared_ptr<CostSum>, double, double, double, double>(), "costs"_a, "cart_mass"_a = 1.,
+           "pole_mass"_a = 0.1, "pole_length"_a = 0.5, "gravity"_a = 9.81)
+      .def_static("with_default_costs", &DifferentialActionModelCartpole::withDefaultCosts, "target"_a, "terminal"_a);
+
+  nb::class_<IntegratedActionModel, ActionModel>(m, "IntegratedActionModel")
+      .def_prop_ro("differential", &IntegratedActionModel::differential)
+      .def_prop_ro("dt", &IntegratedActionModel::dt);
+  nb::class_<IntegratedActionModelEuler, IntegratedActionModel>(m, "IntegratedActionModelEuler")
+      .def(nb::init<std::shared_ptr<DifferentialActionModel>, double>(), "differential"_a, "dt"_a);
+  nb::class_<IntegratedActionModelRK4, IntegratedActionModel>(m, "IntegratedActionModelRK4")
+      .def(nb::init<std::shared_ptr<DifferentialActionModel>, double>(), "differential"_a, "dt"_a);
+  nb::class_<IntegratedActionDataEuler, ActionData>(m, "IntegratedActionDataEuler")
+      .def_ro("differential", &IntegratedActionDataEuler::differential);
+  nb::class_<IntegratedActionDataRK4, ActionData>(m, "IntegratedActionDataRK4")
+      .def_prop_ro("differential", [](const IntegratedActionDataRK4& d) { return d.stage[0]; });
+
+  // ------------------------------------------------------------ problem
+  nb::class_<ShootingProblem>(m, "ShootingProblem")
+      .def(nb::init<const VecRef&, std::vector<std::shared_ptr<ActionModel>>, std::shared_ptr<ActionModel>>(), "x0"_a,
+           "running_models"_a, "terminal_model"_a)
+      .def("calc", [](ShootingProblem& p, const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) {
+        p.check_trajectory(xs, us);
+        return p.calc(xs, us);
+      }, "xs"_a, "us"_a)
+      .def("calcDiff", [](ShootingProblem& p, const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) {
+        p.check_trajectory(xs, us);
+        p.calc(xs, us);
+        p.calcDiff(xs, us);
+      }, "xs"_a, "us"_a)
+      .def("rollout", nb::overload_cast<const std::vector<VectorXd>&>(&ShootingProblem::rollout), "us"_a)
+      .def("quasi_static", &ShootingProblem::quasiStatic, "xs"_a, "Controls holding each of xs[0..T-1] still")
+      .def_prop_ro("T", &ShootingProblem::T)
+      .def_prop_rw("x0", &ShootingProblem::x0, &ShootingProblem::set_x0)
+      .def_prop_rw("nthreads", &ShootingProblem::nthreads, &ShootingProblem::set_nthreads)
+      .def_prop_ro("running_models", &ShootingProblem::running_models)
+      .def_prop_ro("terminal_model", &ShootingProblem::terminal_model)
+      .def_prop_ro("running_datas", &ShootingProblem::running_datas)
+      .def_prop_ro("terminal_data", &ShootingProblem::terminal_data)
+      .def_prop_ro("cost", &ShootingProblem::cost);
+
+  // ------------------------------------------------------------ solvers
+  nb::class_<Callback>(m, "Callback");
+  nb::class_<CallbackVerbose, Callback>(m, "CallbackVerbose").def(nb::init<>());
+  nb::class_<CallbackLogger, Callback>(m, "CallbackLogger")
+      .def(nb::init<>())
+      .def_ro("iterations", &CallbackLogger::iterations)
+      .def_ro("costs", &CallbackLogger::costs)
+      .def_ro("stops", &CallbackLogger::stops)
+      .def_ro("grads", &CallbackLogger::grads)
+      .def_ro("steps", &CallbackLogger::steps)
+      .def_ro("regularizations", &CallbackLogger::regularizations)
+      .def_ro("gaps", &CallbackLogger::gaps);
+
+  nb::class_<Solver>(m, "Solver")
+      .def("solve", [](Solver& s, const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us, int max_iter,
+                       bool is_feasible, double init_reg) {
+        nb::gil_scoped_release release;
+        return s.solve(xs, us, max_iter, is_feasible, init_reg);
+      }, "init_xs"_a = std::vector<VectorXd>(), "init_us"_a = std::vector<VectorXd>(), "max_iter"_a = 100,
+         "is_feasible"_a = false, "init_reg"_a = -1.)
+      .def("_count_solve_allocations", [](Solver& s, const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us,
+                                          int max_iter) {
+        // inputs are converted before counting starts; the count covers solve() only
+        return count_allocations([&] { s.solve(xs, us, max_iter); });
+      })
+      .def_prop_ro("problem", &Solver::problem)
+      .def_prop_ro("xs", &Solver::xs)
+      .def_prop_ro("us", &Solver::us)
+      .def_prop_ro("fs", &Solver::fs)
+      .def_prop_ro("k", &Solver::k)
+      .def_prop_ro("K", &Solver::K)
+      .def_prop_ro("cost", &Solver::cost)
+      .def_prop_ro("stop", &Solver::stop)
+      .def_prop_ro("grad", &Solver::grad)
+      .def_prop_ro("step_length", &Solver::step_length)
+      .def_prop_ro("regularization", &Solver::regularization)
+      .def_prop_ro("gap_norm", &Solver::gap_norm)
+      .def_prop_ro("iter", &Solver::iter)
+      .def_prop_ro("is_feasible", &Solver::is_feasible)
+      .def_prop_ro("status", [](const Solver& s) { return std::string(to_string(s.status())); })
+      .def_prop_ro("status_message", &Solver::status_message)
+      .def("set_callbacks", &Solver::set_callbacks, "callbacks"_a)
+      .def_prop_ro("callbacks", &Solver::callbacks)
+      .def_rw("th_stop", &Solver::th_stop)
+      .def_rw("th_gaps", &Solver::th_gaps)
+      .def_rw("reg_min", &Solver::reg_min)
+      .def_rw("reg_max", &Solver::reg_max);
+  nb::class_<SolverDDP, Solver>(m, "SolverDDP")
+      .def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a)
+      .def_prop_ro("Vx", &SolverDDP::Vx)
+      .def_prop_ro("Vxx", &SolverDDP::Vxx)
+      .def_prop_ro("Qu", &SolverDDP::Qu)
+      .def_prop_ro("d1", &SolverDDP::d1)
+      .def_prop_ro("d2", &SolverDDP::d2)
+      .def_rw("alphas", &SolverDDP::alphas)
+      .def_rw("th_acceptstep", &SolverDDP::th_acceptstep);
+  nb::class_<SolverFDDP, SolverDDP>(m, "SolverFDDP").def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a);
+  nb::class_<SolverBoxDDP, SolverDDP>(m, "SolverBoxDDP").def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a);
+  nb::class_<SolverBoxFDDP, SolverDDP>(m, "SolverBoxFDDP").def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a);
+  nb::class_<SolverKKT, Solver>(m, "SolverKKT")
+      .def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a)
+      .def_prop_ro("lambdas", &SolverKKT::lambdas)
+      .def_prop_ro("kkt_residual", &SolverKKT::kkt_residual);
+}

@@ -1,0 +1,115 @@
+// Action models: one node of a shooting problem. A node = dynamics + costs (+ stage-wise constraints).
+//   discrete:      x' = f(x, u), cost ℓ(x, u)                 (ActionModel)
+//   differential:  a = f(q, v, u) (nv accelerations), ℓ(x, u) (DifferentialActionModel),
+//                  turned into an ActionModel by an integrator.
+// Stage-wise constraints g(x, u) = 0 (ng rows) and h(x, u) ≤ 0 (nh rows) have room in the data;
+// the DDP family ignores them, the constrained solver reads them.
+#pragma once
+
+#include "locomo/core/cost.hpp"
+
+namespace locomo {
+
+class ActionModel;
+
+struct ActionData {
+  explicit ActionData(const ActionModel& model);
+  virtual ~ActionData() = default;
+  VectorXd xnext;
+  double cost = 0.;
+  MatrixXd Fx, Fu;
+  VectorXd Lx, Lu;
+  MatrixXd Lxx, Lxu, Luu;
+  VectorXd g, h;      // equality / inequality constraint residuals
+  MatrixXd Gx, Gu, Hx, Hu;
+};
+
+class ActionModel {
+ public:
+  ActionModel(std::shared_ptr<State> state, int nu, int ng = 0, int nh = 0);
+  virtual ~ActionModel() = default;
+
+  /// Running node: xnext = f(x, u), cost = ℓ(x, u).
+  virtual void calc(ActionData& data, const VecRef& x, const VecRef& u) const = 0;
+  virtual void calcDiff(ActionData& data, const VecRef& x, const VecRef& u) const = 0;
+  /// Terminal node: cost = ℓ_N(x), xnext = x (no control).
+  virtual void calc(ActionData& data, const VecRef& x) const = 0;
+  virtual void calcDiff(ActionData& data, const VecRef& x) const = 0;
+  virtual std::shared_ptr<ActionData> createData() const { return std::make_shared<ActionData>(*this); }
+
+  /// Controls that keep x still (xnext = x); default: Gauss–Newton on ‖f(x, u) ⊖ x‖² from u = 0.
+  virtual void quasiStatic(ActionData& data, VecOut u, const VecRef& x, int max_iter = 10,
+                           double tolerance = 1e-9) const;
+
+  const std::shared_ptr<State>& state() const { return state_; }
+  int nu() const { return nu_; }
+  int ng() const { return ng_; }
+  int nh() const { return nh_; }
+
+  /// Control bounds lb ≤ u ≤ ub (default ±inf).
+  void set_control_bounds(const VecRef& lb, const VecRef& ub);
+  const VectorXd& u_lb() const { return u_lb_; }
+  const VectorXd& u_ub() const { return u_ub_; }
+  bool has_control_bounds() const { return has_control_bounds_; }
+
+ protected:
+  std::shared_ptr<State> state_;
+  int nu_, ng_, nh_;
+  VectorXd u_lb_, u_ub_;
+  bool has_control_bounds_ = false;
+};
+
+class DifferentialActionModel;
+
+struct DifferentialActionData {
+  explicit DifferentialActionData(const DifferentialActionModel& model);
+  virtual ~DifferentialActionData() = default;
+  VectorXd xout;      // accelerations (nv)
+  MatrixXd Fx, Fu;    // ∂a/∂x (nv × ndx), ∂a/∂u (nv × nu)
+  double cost = 0.;
+  VectorXd Lx, Lu;
+  MatrixXd Lxx, Lxu, Luu;
+  std::shared_ptr<CostSumData> costs;  // null without costs
+};
+
+/// Continuous-time second-order dynamics a = f(q, v, u) plus a running cost ℓ(x, u) from a CostSum.
+/// Subclasses implement the dynamics; the base evaluates the costs after them (they may read the
+/// shared data the dynamics filled, see createData).
+class DifferentialActionModel {
+ public:
+  DifferentialActionModel(std::shared_ptr<State> state, int nu, std::shared_ptr<CostSum> costs);
+  virtual ~DifferentialActionModel() = default;
+
+  void calc(DifferentialActionData& data, const VecRef& x, const VecRef& u) const;
+  void calcDiff(DifferentialActionData& data, const VecRef& x, const VecRef& u) const;
+  /// Terminal: only the costs at u = 0 (the dynamics are evaluated too, residuals may need them).
+  void calc(DifferentialActionData& data, const VecRef& x) const;
+  void calcDiff(DifferentialActionData& data, const VecRef& x) const;
+  virtual std::shared_ptr<DifferentialActionData> createData() const;
+
+  const std::shared_ptr<State>& state() const { return state_; }
+  const std::shared_ptr<CostSum>& costs() const { return costs_; }
+  int nu() const { return nu_; }
+  void set_control_bounds(const VecRef& lb, const VecRef& ub);
+  const VectorXd& u_lb() const { return u_lb_; }
+  const VectorXd& u_ub() const { return u_ub_; }
+  bool has_control_bounds() const { return has_control_bounds_; }
+
+ protected:
+  virtual void calcDynamics(DifferentialActionData& data, const VecRef& x, const VecRef& u) const = 0;
+  virtual void calcDynamicsDiff(DifferentialActionData& data, const VecRef& x, const VecRef& u) const = 0;
+  /// Data the residuals of this model read (null for the core models).
+  virtual DataCollector* shared(DifferentialActionData&) const { return nullptr; }
+  /// Creates the cost data once `data` is fully constructed (subclasses' createData call it last).
+  void attachCostData(DifferentialActionData& data) const;
+  void calcCosts(DifferentialActionData& data, const VecRef& x, const VecRef& u) const;
+  void calcCostsDiff(DifferentialActionData& data, const VecRef& x, const VecRef& u) const;
+
+  std::shared_ptr<State> state_;
+  int nu_;
+  std::shared_ptr<CostSum> costs_;
+  VectorXd u_zero_, u_lb_, u_ub_;
+  bool has_control_bounds_ = false;
+};
+
+}  // namespace locomo

@@ -1,0 +1,71 @@
+// Named sum of costs, each weight · activation(residual(x, u)), with Gauss–Newton derivatives:
+// Lx = Σ w Rxᵀ Ar, Lxx = Σ w Rxᵀ Arr Rx, Lxu = Σ w Rxᵀ Arr Ru, Luu = Σ w Ruᵀ Arr Ru.
+#pragma once
+
+#include <vector>
+
+#include "locomo/core/activation.hpp"
+#include "locomo/core/residual.hpp"
+
+namespace locomo {
+
+struct CostTerm {
+  std::string name;
+  std::shared_ptr<Residual> residual;
+  std::shared_ptr<Activation> activation;
+  double weight;
+  bool active;
+};
+
+struct CostTermData {
+  std::shared_ptr<ResidualData> residual;
+  std::shared_ptr<ActivationData> activation;
+  MatrixXd ArrRx, ArrRu;  // Arr·Rx and Arr·Ru, reused for the Hessian blocks
+  double cost = 0.;
+};
+
+struct CostSumData {
+  CostSumData(int ndx, int nu)
+      : cost(0.), Lx(VectorXd::Zero(ndx)), Lu(VectorXd::Zero(nu)), Lxx(MatrixXd::Zero(ndx, ndx)),
+        Lxu(MatrixXd::Zero(ndx, nu)), Luu(MatrixXd::Zero(nu, nu)) {}
+  std::vector<CostTermData> terms;  // same order as CostSum::terms()
+  double cost;
+  VectorXd Lx, Lu;
+  MatrixXd Lxx, Lxu, Luu;
+};
+
+class CostSum {
+ public:
+  CostSum(std::shared_ptr<State> state, int nu);
+
+  /// Adds a term; the activation defaults to ½‖r‖². Names must be unique, weights ≥ 0.
+  void add(const std::string& name, std::shared_ptr<Residual> residual, double weight,
+           std::shared_ptr<Activation> activation = nullptr, bool active = true);
+  void remove(const std::string& name);
+  void set_active(const std::string& name, bool active);
+  void set_weight(const std::string& name, double weight);
+  bool has(const std::string& name) const;
+  const CostTerm& get(const std::string& name) const;
+  const std::vector<CostTerm>& terms() const { return terms_; }
+  std::vector<std::string> names() const;
+
+  void calc(CostSumData& data, const VecRef& x, const VecRef& u) const;
+  void calcDiff(CostSumData& data, const VecRef& x, const VecRef& u) const;
+  void calc(CostSumData& data, const VecRef& x) const { calc(data, x, u_zero_); }
+  void calcDiff(CostSumData& data, const VecRef& x) const { calcDiff(data, x, u_zero_); }
+  std::shared_ptr<CostSumData> createData(DataCollector* shared) const;
+
+  const std::shared_ptr<State>& state() const { return state_; }
+  int nu() const { return nu_; }
+  /// Cost of one named term in data (after calc).
+  double term_cost(const CostSumData& data, const std::string& name) const;
+
+ private:
+  std::size_t index(const std::string& name) const;
+  std::shared_ptr<State> state_;
+  int nu_;
+  std::vector<CostTerm> terms_;
+  VectorXd u_zero_;
+};
+
+}  // namespace locomo

@@ -1,0 +1,61 @@
+// Integrators: turn a DifferentialActionModel (a = f(q, v, u)) into a discrete ActionModel.
+//   Symplectic Euler: v' = v + a dt, q' = q ⊕ v' dt, i.e. x' = x ⊕ [v dt + a dt²; a dt], cost ℓ dt.
+//   RK4: kᵢ = [vᵢ; aᵢ] at yᵢ, y₁ = x, y₂ = x ⊕ k₁ dt/2, y₃ = x ⊕ k₂ dt/2, y₄ = x ⊕ k₃ dt,
+//        x' = x ⊕ dt/6 (k₁ + 2k₂ + 2k₃ + k₄), cost dt/6 (ℓ₁ + 2ℓ₂ + 2ℓ₃ + ℓ₄).
+// Derivatives are the exact chain rule through the state's Jintegrate (Gauss–Newton Hessians).
+#pragma once
+
+#include <array>
+
+#include "locomo/core/action.hpp"
+
+namespace locomo {
+
+class IntegratedActionModel : public ActionModel {
+ public:
+  IntegratedActionModel(std::shared_ptr<DifferentialActionModel> differential, double dt);
+  const std::shared_ptr<DifferentialActionModel>& differential() const { return differential_; }
+  double dt() const { return dt_; }
+
+ protected:
+  std::shared_ptr<DifferentialActionModel> differential_;
+  double dt_;
+};
+
+struct IntegratedActionDataEuler : public ActionData {
+  explicit IntegratedActionDataEuler(const IntegratedActionModel& model);
+  std::shared_ptr<DifferentialActionData> differential;
+  VectorXd dx;
+  MatrixXd Jx, Jdx, dx_dx, dx_du;  // Jintegrate w.r.t. x and dx; ∂dx/∂x, ∂dx/∂u
+};
+
+class IntegratedActionModelEuler : public IntegratedActionModel {
+ public:
+  IntegratedActionModelEuler(std::shared_ptr<DifferentialActionModel> differential, double dt);
+  void calc(ActionData& data, const VecRef& x, const VecRef& u) const override;
+  void calcDiff(ActionData& data, const VecRef& x, const VecRef& u) const override;
+  void calc(ActionData& data, const VecRef& x) const override;
+  void calcDiff(ActionData& data, const VecRef& x) const override;
+  std::shared_ptr<ActionData> createData() const override;
+};
+
+struct IntegratedActionDataRK4 : public ActionData {
+  explicit IntegratedActionDataRK4(const IntegratedActionModel& model);
+  std::array<std::shared_ptr<DifferentialActionData>, 4> stage;
+  std::array<VectorXd, 4> y, k;                 // stage points and tangent velocities
+  std::array<MatrixXd, 4> dy_dx, dy_du, dk_dx, dk_du;
+  VectorXd dx, hk;
+  MatrixXd Jx, Jdx, tmp_x, tmp_u;
+};
+
+class IntegratedActionModelRK4 : public IntegratedActionModel {
+ public:
+  IntegratedActionModelRK4(std::shared_ptr<DifferentialActionModel> differential, double dt);
+  void calc(ActionData& data, const VecRef& x, const VecRef& u) const override;
+  void calcDiff(ActionData& data, const VecRef& x, const VecRef& u) const override;
+  void calc(ActionData& data, const VecRef& x) const override;
+  void calcDiff(ActionData& data, const VecRef& x) const override;
+  std::shared_ptr<ActionData> createData() const override;
+};
+
+}  // namespace locomo

@@ -1,0 +1,200 @@
+// Solvers of shooting problems. One interface: solve(init_xs, init_us, max_iter) → bool, then read
+// xs, us, K, k, cost, stop, iteration count and a status with its reason.
+//   DDP       Gauss–Newton DDP; infeasible warm starts are first rolled out.
+//   FDDP      feasibility-driven DDP: gaps f̄ᵢ = f(xᵢ, uᵢ) ⊖ xᵢ₊₁ enter the backward pass and the
+//             forward pass closes them as (1 − α) f̄ (Mastalli et al., ICRA 2020).
+//   Box-(F)DDP  control bounds: projected-Newton QP on Quu, feedback clamped on active bounds
+//             (Tassa, Mansard, Todorov, ICRA 2014).
+//   KKT       Newton steps on the full sparse KKT system of the horizon (reference solution).
+#pragma once
+
+#include <Eigen/Cholesky>
+#include <functional>
+#include <limits>
+#include <vector>
+
+#include "locomo/core/problem.hpp"
+
+namespace locomo {
+
+enum class SolverStatus { not_started, converged, max_iterations, line_search_failed, regularization_limit, non_finite };
+const char* to_string(SolverStatus status);
+
+class Solver;
+
+/// Called once before the first iteration and after every iteration.
+class Callback {
+ public:
+  virtual ~Callback() = default;
+  virtual void on_start(const Solver&) {}
+  virtual void on_iteration(const Solver& solver) = 0;
+};
+
+/// Prints the table: iter, cost, stop, |grad|, step, regularization, ‖gaps‖∞.
+class CallbackVerbose : public Callback {
+ public:
+  void on_start(const Solver& solver) override;
+  void on_iteration(const Solver& solver) override;
+};
+
+/// Keeps the history of every iteration (for plots).
+class CallbackLogger : public Callback {
+ public:
+  void on_start(const Solver& solver) override;
+  void on_iteration(const Solver& solver) override;
+  std::vector<int> iterations;
+  std::vector<double> costs, stops, grads, steps, regularizations, gaps;
+};
+
+class Solver {
+ public:
+  explicit Solver(std::shared_ptr<ShootingProblem> problem);
+  virtual ~Solver() = default;
+
+  /// Solves from a warm start (empty: us = 0, xs = rollout(us)). Returns true when converged:
+  /// stop < th_stop with gaps ‖f̄‖∞ ≤ th_gaps.
+  virtual bool solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us,
+                     int max_iter = 100, bool is_feasible = false, double init_reg = -1.) = 0;
+
+  const std::shared_ptr<ShootingProblem>& problem() const { return problem_; }
+  const std::vector<VectorXd>& xs() const { return xs_; }
+  const std::vector<VectorXd>& us() const { return us_; }
+  const std::vector<VectorXd>& fs() const { return fs_; }
+  const std::vector<VectorXd>& k() const { return k_; }
+  const std::vector<MatrixXd>& K() const { return K_; }
+  double cost() const { return cost_; }
+  double stop() const { return stop_; }
+  double grad() const { return grad_; }
+  double step_length() const { return step_; }
+  double regularization() const { return reg_; }
+  double gap_norm() const { return gap_norm_; }
+  int iter() const { return iter_; }
+  SolverStatus status() const { return status_; }
+  const std::string& status_message() const { return status_message_; }
+  bool is_feasible() const { return is_feasible_; }
+
+  void set_callbacks(std::vector<std::shared_ptr<Callback>> callbacks) { callbacks_ = std::move(callbacks); }
+  const std::vector<std::shared_ptr<Callback>>& callbacks() const { return callbacks_; }
+
+  double th_stop = 1e-9;   // on stop = Σ ‖Quᵢ‖² (free controls)
+  double th_gaps = 1e-9;   // ‖f̄‖∞ below which the trajectory counts as feasible
+  double reg_min = 1e-9, reg_max = 1e9, reg_factor = 10.;
+
+ protected:
+  /// Copies and checks the warm start; fills us = 0 / xs = rollout when empty.
+  void setWarmStart(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us);
+  void finish(SolverStatus status, const std::string& message);
+  void notifyStart();
+  void notifyIteration();
+  double gapsInfNorm() const;
+
+  std::shared_ptr<ShootingProblem> problem_;
+  std::vector<VectorXd> xs_, us_, fs_, k_;
+  std::vector<MatrixXd> K_;
+  double cost_ = 0., stop_ = 0., grad_ = 0., step_ = 0., reg_ = 1e-9, gap_norm_ = 0.;
+  int iter_ = 0;
+  bool is_feasible_ = false;
+  SolverStatus status_ = SolverStatus::not_started;
+  std::string status_message_ = "not started";
+  std::vector<std::shared_ptr<Callback>> callbacks_;
+};
+
+/// Projected-Newton QP  min ½ xᵀHx + qᵀx  s.t. lb ≤ x ≤ ub, preallocated for n variables.
+class BoxQP {
+ public:
+  explicit BoxQP(int n);
+  /// Solves from x (updated in place); afterwards free(i) tells which bounds are inactive and
+  /// the Cholesky factor of H on the free set is kept for solveFree.
+  bool solve(const MatRef& H, const VecRef& q, const VecRef& lb, const VecRef& ub, VecOut x);
+  /// X(free rows) = −H_ff⁻¹ B(free rows), X(clamped rows) = 0.
+  void feedback(const MatRef& B, MatOut X);
+  int nfree() const { return nfree_; }
+  bool is_free(int i) const { return free_[i]; }
+
+ private:
+  void factorizeFree(const MatRef& H);
+  int n_, nfree_ = 0;
+  std::vector<bool> free_;
+  std::vector<int> free_idx_;
+  MatrixXd Hff_, rhs_;
+  VectorXd g_, dx_, Hz_, x_try_, gf_;
+  int max_iter_ = 100;
+};
+
+struct DDPOptions {
+  bool feasibility_driven = true;  // FDDP (true) or DDP (false)
+  bool box = false;                // respect control bounds
+};
+
+class SolverDDP : public Solver {
+ public:
+  SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions options = {false, false});
+  bool solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, int max_iter = 100,
+             bool is_feasible = false, double init_reg = -1.) override;
+
+  const std::vector<VectorXd>& Vx() const { return Vx_; }
+  const std::vector<MatrixXd>& Vxx() const { return Vxx_; }
+  const std::vector<VectorXd>& Qu() const { return Qu_; }
+  /// Expected improvement along the current direction: ΔJ(α) ≈ α d1 + ½ α² d2.
+  double d1() const { return d1_; }
+  double d2() const { return d2_; }
+  const DDPOptions& options() const { return options_; }
+
+  std::vector<double> alphas;  // line-search step lengths, 1, ½, …, 2⁻⁹
+  double th_acceptstep = 0.1, th_acceptnegstep = 2., th_stepdec = 0.5, th_stepinc = 0.01, th_grad = 1e-12;
+
+ protected:
+  /// calc (if needed) + calcDiff + gaps; returns false on non-finite values.
+  bool evaluate(bool recalc);
+  /// Riccati recursion with regularization reg_; false if Quu is not positive definite.
+  bool backwardPass();
+  /// Linear rollout of the direction → d1, d2, stop.
+  void expectedImprovement();
+  /// Nonlinear rollout for step α into xs_try_, us_try_; returns the cost (inf if non-finite).
+  double forwardPass(double alpha);
+  void computeGaps();
+  void clampControl(std::size_t t, VecOut u) const;
+
+  DDPOptions options_;
+  std::vector<VectorXd> xs_try_, us_try_, Vx_, Qx_, Qu_, dx_, du_, du_lb_, du_ub_, Vxp_;
+  std::vector<MatrixXd> Vxx_, Qxx_, Qux_, Quu_, FxTVxx_, FuTVxx_;
+  std::vector<Eigen::LLT<MatrixXd>> Quu_llt_;
+  std::vector<BoxQP> qp_;
+  VectorXd xnext_;
+  double d1_ = 0., d2_ = 0., cost_try_ = 0.;
+  bool data_current_ = false;  // problem datas hold calc at (xs_, us_)
+};
+
+class SolverFDDP : public SolverDDP {
+ public:
+  explicit SolverFDDP(std::shared_ptr<ShootingProblem> problem) : SolverDDP(problem, {true, false}) {}
+};
+class SolverBoxDDP : public SolverDDP {
+ public:
+  explicit SolverBoxDDP(std::shared_ptr<ShootingProblem> problem) : SolverDDP(problem, {false, true}) {}
+};
+class SolverBoxFDDP : public SolverDDP {
+ public:
+  explicit SolverBoxFDDP(std::shared_ptr<ShootingProblem> problem) : SolverDDP(problem, {true, true}) {}
+};
+
+/// Newton on the KKT conditions of the whole horizon:
+///   min Σ ½[δx;δu]ᵀ∇²ℓ[δx;δu] + ∇ℓᵀ[δx;δu]  s.t.  δx₀ = f̄₀, δxᵢ₊₁ = Fxᵢ δxᵢ + Fuᵢ δuᵢ + f̄ᵢ₊₁,
+/// one sparse LU solve per iteration and a full step. The reference the other solvers are tested
+/// against. It allocates (sparse factorization) and ignores control bounds.
+class SolverKKT : public Solver {
+ public:
+  explicit SolverKKT(std::shared_ptr<ShootingProblem> problem);
+  bool solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, int max_iter = 100,
+             bool is_feasible = false, double init_reg = -1.) override;
+  /// Multipliers of the dynamics constraints (co-states), one per node.
+  const std::vector<VectorXd>& lambdas() const { return lambdas_; }
+  /// ‖KKT residual‖∞ at the last linearization.
+  double kkt_residual() const { return kkt_residual_; }
+
+ private:
+  std::vector<VectorXd> lambdas_;
+  double kkt_residual_ = 0.;
+};
+
+}  // namespace locomo

@@ -1,0 +1,51 @@
+// State manifolds: x lives on a manifold of dimension nx, its tangent space has dimension ndx.
+// Second-order states split x = (q, v) and dx = (dq, dv) with nv = ndx / 2 velocity coordinates.
+#pragma once
+
+#include "locomo/core/fwd.hpp"
+
+namespace locomo {
+
+class State {
+ public:
+  State(int nq, int nv, int ndx) : nq_(nq), nv_(nv), nx_(nq + nv), ndx_(ndx) {}
+  virtual ~State() = default;
+
+  int nx() const { return nx_; }
+  int ndx() const { return ndx_; }
+  int nq() const { return nq_; }
+  int nv() const { return nv_; }
+
+  virtual VectorXd zero() const = 0;
+  virtual VectorXd rand() const = 0;
+  /// xout = x ⊕ dx
+  virtual void integrate(const VecRef& x, const VecRef& dx, VecOut xout) const = 0;
+  /// dxout = x1 ⊖ x0
+  virtual void diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const = 0;
+  /// d(x ⊕ dx)/dx (first) or d(x ⊕ dx)/d(dx) (second).
+  virtual void Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const = 0;
+  /// d(x1 ⊖ x0)/dx0 (first) or d(x1 ⊖ x0)/dx1 (second).
+  virtual void Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const = 0;
+
+  /// Throws unless x has size nx and is finite.
+  void check_state(const std::string& name, const VecRef& x) const { check_vector(name, x, nx_); }
+
+ protected:
+  int nq_, nv_, nx_, ndx_;
+};
+
+/// Euclidean state x = (q, v) ∈ R^nx: ⊕ is +, ⊖ is −, the Jacobians are ±identity.
+class StateVector : public State {
+ public:
+  /// nx-dimensional vector space; nv defaults to nx / 2 (second-order models need nx even).
+  explicit StateVector(int nx, int nv = -1);
+
+  VectorXd zero() const override;
+  VectorXd rand() const override;
+  void integrate(const VecRef& x, const VecRef& dx, VecOut xout) const override;
+  void diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const override;
+  void Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const override;
+  void Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const override;
+};
+
+}  // namespace locomo

@@ -1,0 +1,798 @@
+// Core models: states, activations, residuals, costs, actions, integrators, problem, toy models.
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <random>
+
+#include "locomo/core/activation.hpp"
+#include "locomo/core/cost.hpp"
+#include "locomo/core/integrator.hpp"
+#include "locomo/core/models.hpp"
+#include "locomo/core/problem.hpp"
+
+namespace locomo {
+
+// ---------------------------------------------------------------- StateVector
+StateVector::StateVector(int nx, int nv) : State(0, 0, nx) {
+  if (nx <= 0) throw std::invalid_argument("StateVector: nx must be positive, got " + std::to_string(nx));
+  if (nv < 0) nv = nx / 2;
+  if (nv > nx) throw std::invalid_argument("StateVector: nv must be ≤ nx");
+  nq_ = nx - nv;
+  nv_ = nv;
+  nx_ = nx;
+}
+VectorXd StateVector::zero() const { return VectorXd::Zero(nx_); }
+VectorXd StateVector::rand() const { return VectorXd::Random(nx_); }
+void StateVector::integrate(const VecRef& x, const VecRef& dx, VecOut xout) const { xout = x + dx; }
+void StateVector::diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const { dxout = x1 - x0; }
+void StateVector::Jintegrate(const VecRef&, const VecRef&, MatOut J, Argument) const { J.setIdentity(); }
+void StateVector::Jdiff(const VecRef&, const VecRef&, MatOut J, Argument wrt) const {
+  J.setIdentity();
+  if (wrt == Argument::first) J *= -1.;
+}
+
+// ---------------------------------------------------------------- Activations
+Activation::Activation(int nr) : nr_(nr) {
+  if (nr < 0) throw std::invalid_argument("activation: residual size must be ≥ 0");
+}
+
+ActivationQuadratic::ActivationQuadratic(int nr) : Activation(nr) {}
+void ActivationQuadratic::calc(ActivationData& d, const VecRef& r) const { d.a = 0.5 * r.squaredNorm(); }
+void ActivationQuadratic::calcDiff(ActivationData& d, const VecRef& r) const {
+  d.Ar = r;
+  d.Arr.diagonal().setOnes();
+}
+
+ActivationWeightedQuadratic::ActivationWeightedQuadratic(const VecRef& w) : Activation(int(w.size())), weights_(w) {
+  check_finite("weights", w);
+  if ((w.array() < 0.).any()) throw std::invalid_argument("weights must be ≥ 0");
+}
+void ActivationWeightedQuadratic::calc(ActivationData& d, const VecRef& r) const {
+  check_size("residual", r.size(), nr_);
+  d.a = 0.5 * r.dot(weights_.cwiseProduct(r));
+}
+void ActivationWeightedQuadratic::calcDiff(ActivationData& d, const VecRef& r) const {
+  d.Ar = weights_.cwiseProduct(r);
+  d.Arr.diagonal() = weights_;
+}
+
+static void check_bounds(const VecRef& lb, const VecRef& ub) {
+  check_size("ub", ub.size(), lb.size());
+  if (lb.hasNaN() || ub.hasNaN()) throw std::invalid_argument("bounds contain NaN");
+  for (Eigen::Index i = 0; i < lb.size(); ++i)
+    if (lb[i] > ub[i]) {
+      std::ostringstream msg;
+      msg << "lb > ub at index " << i << ": " << lb[i] << " > " << ub[i];
+      throw std::invalid_argument(msg.str());
+    }
+}
+
+ActivationQuadraticBarrier::ActivationQuadraticBarrier(const VecRef& lb, const VecRef& ub)
+    : Activation(int(lb.size())), lb_(lb), ub_(ub) {
+  check_bounds(lb, ub);
+}
+void ActivationQuadraticBarrier::calc(ActivationData& d, const VecRef& r) const {
+  d.a = 0.5 * (r - lb_).cwiseMin(0.).squaredNorm() + 0.5 * (r - ub_).cwiseMax(0.).squaredNorm();
+}
+void ActivationQuadraticBarrier::calcDiff(ActivationData& d, const VecRef& r) const {
+  d.Ar = (r - lb_).cwiseMin(0.) + (r - ub_).cwiseMax(0.);
+  for (int i = 0; i < nr_; ++i) d.Arr(i, i) = (r[i] < lb_[i] || r[i] > ub_[i]) ? 1. : 0.;
+}
+
+ActivationWeightedQuadraticBarrier::ActivationWeightedQuadraticBarrier(const VecRef& lb, const VecRef& ub,
+                                                                       const VecRef& w)
+    : Activation(int(lb.size())), lb_(lb), ub_(ub), weights_(w) {
+  check_bounds(lb, ub);
+  check_size("weights", w.size(), lb.size());
+  if ((w.array() < 0.).any() || !w.allFinite()) throw std::invalid_argument("weights must be finite and ≥ 0");
+}
+void ActivationWeightedQuadraticBarrier::calc(ActivationData& d, const VecRef& r) const {
+  const auto viol = ((r - lb_).cwiseMin(0.) + (r - ub_).cwiseMax(0.)).eval();
+  d.a = 0.5 * viol.dot(weights_.cwiseProduct(viol));
+}
+void ActivationWeightedQuadraticBarrier::calcDiff(ActivationData& d, const VecRef& r) const {
+  for (int i = 0; i < nr_; ++i) {
+    const double viol = std::min(r[i] - lb_[i], 0.) + std::max(r[i] - ub_[i], 0.);
+    d.Ar[i] = weights_[i] * viol;
+    d.Arr(i, i) = (r[i] < lb_[i] || r[i] > ub_[i]) ? weights_[i] : 0.;
+  }
+}
+
+ActivationSmoothAbs::ActivationSmoothAbs(int nr, double eps) : Activation(nr), eps_(eps) {
+  if (!(eps > 0.)) throw std::invalid_argument("ActivationSmoothAbs: eps must be > 0");
+}
+void ActivationSmoothAbs::calc(ActivationData& d, const VecRef& r) const { d.a = std::sqrt(eps_ + r.squaredNorm()); }
+void ActivationSmoothAbs::calcDiff(ActivationData& d, const VecRef& r) const {
+  // a = s, Ar = r / s, Arr = I / s − r rᵀ / s³
+  const double s = std::sqrt(eps_ + r.squaredNorm());
+  d.Ar = r / s;
+  d.Arr.noalias() = -(r * r.transpose()) / (s * s * s);
+  d.Arr.diagonal().array() += 1. / s;
+}
+
+// ---------------------------------------------------------------- Residuals
+Residual::Residual(std::shared_ptr<State> state, int nr, int nu, bool q_dep, bool v_dep, bool u_dep)
+    : state_(std::move(state)), nr_(nr), nu_(nu), q_dependent_(q_dep), v_dependent_(v_dep), u_dependent_(u_dep),
+      u_zero_(VectorXd::Zero(nu)) {
+  if (!state_) throw std::invalid_argument("residual: state is null");
+  if (nu < 0) throw std::invalid_argument("residual: nu must be ≥ 0");
+}
+std::shared_ptr<ResidualData> Residual::createData(DataCollector* shared) const {
+  return std::make_shared<ResidualData>(nr_, state_->ndx(), nu_, shared);
+}
+
+ResidualState::ResidualState(std::shared_ptr<State> state, const VecRef& reference, int nu)
+    : Residual(state, state->ndx(), nu, true, true, false), reference_(reference) {
+  state_->check_state("reference", reference);
+}
+void ResidualState::calc(ResidualData& d, const VecRef& x, const VecRef&) const { state_->diff(reference_, x, d.r); }
+void ResidualState::calcDiff(ResidualData& d, const VecRef& x, const VecRef&) const {
+  state_->Jdiff(reference_, x, d.Rx, Argument::second);
+}
+
+ResidualControl::ResidualControl(std::shared_ptr<State> state, const VecRef& reference)
+    : Residual(state, int(reference.size()), int(reference.size()), false, false, true), reference_(reference) {
+  check_finite("reference", reference);
+}
+void ResidualControl::calc(ResidualData& d, const VecRef&, const VecRef& u) const { d.r = u - reference_; }
+void ResidualControl::calcDiff(ResidualData&, const VecRef&, const VecRef&) const {}
+std::shared_ptr<ResidualData> ResidualControl::createData(DataCollector* shared) const {
+  auto d = Residual::createData(shared);
+  d->Ru.setIdentity();  // constant
+  return d;
+}
+
+// ---------------------------------------------------------------- CostSum
+CostSum::CostSum(std::shared_ptr<State> state, int nu) : state_(std::move(state)), nu_(nu), u_zero_(VectorXd::Zero(nu)) {
+  if (!state_) throw std::invalid_argument("CostSum: state is null");
+  if (nu < 0) throw std::invalid_argument("CostSum: nu must be ≥ 0");
+}
+
+void CostSum::add(const std::string& name, std::shared_ptr<Residual> residual, double weight,
+                  std::shared_ptr<Activation> activation, bool active) {
+  if (has(name)) throw std::invalid_argument("cost '" + name + "' already exists");
+  if (!residual) throw std::invalid_argument("cost '" + name + "': residual is null");
+  if (!std::isfinite(weight) || weight < 0.) throw std::invalid_argument("cost '" + name + "': weight must be finite and ≥ 0");
+  if (residual->state()->ndx() != state_->ndx())
+    throw std::invalid_argument("cost '" + name + "': residual state has ndx " + std::to_string(residual->state()->ndx()) +
+                                ", expected " + std::to_string(state_->ndx()));
+  check_size("cost '" + name + "': residual nu", residual->nu(), nu_);
+  if (!activation) activation = std::make_shared<ActivationQuadratic>(residual->nr());
+  check_size("cost '" + name + "': activation nr", activation->nr(), residual->nr());
+  terms_.push_back({name, std::move(residual), std::move(activation), weight, active});
+}
+std::size_t CostSum::index(const std::string& name) const {
+  for (std::size_t i = 0; i < terms_.size(); ++i)
+    if (terms_[i].name == name) return i;
+  std::string known;
+  for (const auto& t : terms_) known += (known.empty() ? "" : ", ") + t.name;
+  throw std::invalid_argument("unknown cost '" + name + "' (known: " + known + ")");
+}
+void CostSum::remove(const std::string& name) { terms_.erase(terms_.begin() + long(index(name))); }
+void CostSum::set_active(const std::string& name, bool active) { terms_[index(name)].active = active; }
+void CostSum::set_weight(const std::string& name, double weight) {
+  if (!std::isfinite(weight) || weight < 0.) throw std::invalid_argument("weight must be finite and ≥ 0");
+  terms_[index(name)].weight = weight;
+}
+bool CostSum::has(const std::string& name) const {
+  return std::any_of(terms_.begin(), terms_.end(), [&](const CostTerm& t) { return t.name == name; });
+}
+const CostTerm& CostSum::get(const std::string& name) const { return terms_[index(name)]; }
+std::vector<std::string> CostSum::names() const {
+  std::vector<std::string> out;
+  for (const auto& t : terms_) out.push_back(t.name);
+  return out;
+}
+double CostSum::term_cost(const CostSumData& data, const std::string& name) const { return data.terms.at(index(name)).cost; }
+
+std::shared_ptr<CostSumData> CostSum::createData(DataCollector* shared) const {
+  auto d = std::make_shared<CostSumData>(state_->ndx(), nu_);
+  for (const auto& t : terms_) {
+    CostTermData td;
+    td.residual = t.residual->createData(shared);
+    td.activation = t.activation->createData();
+    td.ArrRx = MatrixXd::Zero(t.residual->nr(), state_->ndx());
+    td.ArrRu = MatrixXd::Zero(t.residual->nr(), nu_);
+    d->terms.push_back(std::move(td));
+  }
+  return d;
+}
+
+static void check_cost_data(const std::vector<CostTerm>& terms, const CostSumData& d) {
+  if (d.terms.size() != terms.size())
+    throw std::runtime_error("cost data is stale: terms were added or removed after createData()");
+}
+
+void CostSum::calc(CostSumData& d, const VecRef& x, const VecRef& u) const {
+  check_cost_data(terms_, d);
+  d.cost = 0.;
+  for (std::size_t i = 0; i < terms_.size(); ++i) {
+    const CostTerm& t = terms_[i];
+    CostTermData& td = d.terms[i];
+    if (!t.active) {
+      td.cost = 0.;
+      continue;
+    }
+    t.residual->calc(*td.residual, x, u);
+    t.activation->calc(*td.activation, td.residual->r);
+    td.cost = t.weight * td.activation->a;
+    d.cost += td.cost;
+  }
+}
+
+void CostSum::calcDiff(CostSumData& d, const VecRef& x, const VecRef& u) const {
+  check_cost_data(terms_, d);
+  d.Lx.setZero();
+  d.Lu.setZero();
+  d.Lxx.setZero();
+  d.Lxu.setZero();
+  d.Luu.setZero();
+  for (std::size_t i = 0; i < terms_.size(); ++i) {
+    const CostTerm& t = terms_[i];
+    if (!t.active) continue;
+    CostTermData& td = d.terms[i];
+    ResidualData& rd = *td.residual;
+    ActivationData& ad = *td.activation;
+    t.residual->calcDiff(rd, x, u);
+    t.activation->calcDiff(ad, rd.r);
+    const double w = t.weight;
+    const bool x_dep = t.residual->q_dependent() || t.residual->v_dependent();
+    const bool u_dep = t.residual->u_dependent() && nu_ > 0;
+    if (t.activation->diagonal_hessian()) {
+      if (x_dep) td.ArrRx.noalias() = ad.Arr.diagonal().asDiagonal() * rd.Rx;
+      if (u_dep) td.ArrRu.noalias() = ad.Arr.diagonal().asDiagonal() * rd.Ru;
+    } else {
+      if (x_dep) td.ArrRx.noalias() = ad.Arr * rd.Rx;
+      if (u_dep) td.ArrRu.noalias() = ad.Arr * rd.Ru;
+    }
+    if (x_dep) {
+      d.Lx.noalias() += w * rd.Rx.transpose() * ad.Ar;
+      d.Lxx.noalias() += w * rd.Rx.transpose() * td.ArrRx;
+    }
+    if (u_dep) {
+      d.Lu.noalias() += w * rd.Ru.transpose() * ad.Ar;
+      d.Luu.noalias() += w * rd.Ru.transpose() * td.ArrRu;
+      if (x_dep) d.Lxu.noalias() += w * rd.Rx.transpose() * td.ArrRu;
+    }
+  }
+}
+
+// ---------------------------------------------------------------- ActionModel
+ActionData::ActionData(const ActionModel& m)
+    : xnext(m.state()->zero()), Fx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())),
+      Fu(MatrixXd::Zero(m.state()->ndx(), m.nu())), Lx(VectorXd::Zero(m.state()->ndx())), Lu(VectorXd::Zero(m.nu())),
+      Lxx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())), Lxu(MatrixXd::Zero(m.state()->ndx(), m.nu())),
+      Luu(MatrixXd::Zero(m.nu(), m.nu())), g(VectorXd::Zero(m.ng())), h(VectorXd::Zero(m.nh())),
+      Gx(MatrixXd::Zero(m.ng(), m.state()->ndx())), Gu(MatrixXd::Zero(m.ng(), m.nu())),
+      Hx(MatrixXd::Zero(m.nh(), m.state()->ndx())), Hu(MatrixXd::Zero(m.nh(), m.nu())) {}
+
+ActionModel::ActionModel(std::shared_ptr<State> state, int nu, int ng, int nh)
+    : state_(std::move(state)), nu_(nu), ng_(ng), nh_(nh) {
+  if (!state_) throw std::invalid_argument("action model: state is null");
+  if (nu < 0 || ng < 0 || nh < 0) throw std::invalid_argument("action model: nu, ng, nh must be ≥ 0");
+  u_lb_ = VectorXd::Constant(nu, -std::numeric_limits<double>::infinity());
+  u_ub_ = VectorXd::Constant(nu, std::numeric_limits<double>::infinity());
+}
+
+void ActionModel::set_control_bounds(const VecRef& lb, const VecRef& ub) {
+  check_size("u_lb", lb.size(), nu_);
+  check_size("u_ub", ub.size(), nu_);
+  check_bounds(lb, ub);
+  u_lb_ = lb;
+  u_ub_ = ub;
+  has_control_bounds_ = lb.array().isFinite().any() || ub.array().isFinite().any();
+}
+
+void ActionModel::quasiStatic(ActionData& data, VecOut u, const VecRef& x, int max_iter, double tolerance) const {
+  // Gauss–Newton on r(u) = f(x, u) ⊖ x: u ← u − (Fuᵀ Jd Fu)⁻¹ ... with Jd = ∂(· ⊖ x)/∂·, damped.
+  u.setZero();
+  if (nu_ == 0) return;
+  VectorXd r(state_->ndx());
+  MatrixXd Jd(state_->ndx(), state_->ndx()), Ju(state_->ndx(), nu_);
+  for (int it = 0; it < max_iter; ++it) {
+    calc(data, x, u);
+    state_->diff(x, data.xnext, r);
+    if (r.lpNorm<Eigen::Infinity>() < tolerance) break;
+    calcDiff(data, x, u);
+    state_->Jdiff(x, data.xnext, Jd, Argument::second);
+    Ju.noalias() = Jd * data.Fu;
+    MatrixXd H = Ju.transpose() * Ju;
+    H.diagonal().array() += 1e-9;
+    u -= H.ldlt().solve(Ju.transpose() * r);
+  }
+}
+
+// ---------------------------------------------------------------- DifferentialActionModel
+DifferentialActionData::DifferentialActionData(const DifferentialActionModel& m)
+    : xout(VectorXd::Zero(m.state()->nv())), Fx(MatrixXd::Zero(m.state()->nv(), m.state()->ndx())),
+      Fu(MatrixXd::Zero(m.state()->nv(), m.nu())), Lx(VectorXd::Zero(m.state()->ndx())), Lu(VectorXd::Zero(m.nu())),
+      Lxx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())), Lxu(MatrixXd::Zero(m.state()->ndx(), m.nu())),
+      Luu(MatrixXd::Zero(m.nu(), m.nu())) {}
+
+DifferentialActionModel::DifferentialActionModel(std::shared_ptr<State> state, int nu, std::shared_ptr<CostSum> costs)
+    : state_(std::move(state)), nu_(nu), costs_(std::move(costs)), u_zero_(VectorXd::Zero(nu)) {
+  if (!state_) throw std::invalid_argument("differential action model: state is null");
+  if (state_->ndx() != 2 * state_->nv())
+    throw std::invalid_argument("differential action model needs a second-order state (ndx = 2 nv)");
+  if (nu < 0) throw std::invalid_argument("differential action model: nu must be ≥ 0");
+  if (costs_) {
+    check_size("costs ndx", costs_->state()->ndx(), state_->ndx());
+    check_size("costs nu", costs_->nu(), nu);
+  }
+  u_lb_ = VectorXd::Constant(nu, -std::numeric_limits<double>::infinity());
+  u_ub_ = VectorXd::Constant(nu, std::numeric_limits<double>::infinity());
+}
+
+void DifferentialActionModel::set_control_bounds(const VecRef& lb, const VecRef& ub) {
+  check_size("u_lb", lb.size(), nu_);
+  check_size("u_ub", ub.size(), nu_);
+  check_bounds(lb, ub);
+  u_lb_ = lb;
+  u_ub_ = ub;
+  has_control_bounds_ = lb.array().isFinite().any() || ub.array().isFinite().any();
+}
+
+std::shared_ptr<DifferentialActionData> DifferentialActionModel::createData() const {
+  auto d = std::make_shared<DifferentialActionData>(*this);
+  attachCostData(*d);
+  return d;
+}
+void DifferentialActionModel::attachCostData(DifferentialActionData& d) const {
+  if (costs_) d.costs = costs_->createData(shared(d));
+}
+
+void DifferentialActionModel::calcCosts(DifferentialActionData& d, const VecRef& x, const VecRef& u) const {
+  d.cost = 0.;
+  if (!costs_) return;
+  costs_->calc(*d.costs, x, u);
+  d.cost = d.costs->cost;
+}
+void DifferentialActionModel::calcCostsDiff(DifferentialActionData& d, const VecRef& x, const VecRef& u) const {
+  if (!costs_) return;
+  costs_->calcDiff(*d.costs, x, u);
+  d.Lx = d.costs->Lx;
+  d.Lu = d.costs->Lu;
+  d.Lxx = d.costs->Lxx;
+  d.Lxu = d.costs->Lxu;
+  d.Luu = d.costs->Luu;
+}
+void DifferentialActionModel::calc(DifferentialActionData& d, const VecRef& x, const VecRef& u) const {
+  calcDynamics(d, x, u);
+  calcCosts(d, x, u);
+}
+void DifferentialActionModel::calcDiff(DifferentialActionData& d, const VecRef& x, const VecRef& u) const {
+  calcDynamicsDiff(d, x, u);
+  calcCostsDiff(d, x, u);
+}
+void DifferentialActionModel::calc(DifferentialActionData& d, const VecRef& x) const {
+  calcDynamics(d, x, u_zero_);
+  calcCosts(d, x, u_zero_);
+}
+void DifferentialActionModel::calcDiff(DifferentialActionData& d, const VecRef& x) const {
+  calcDynamicsDiff(d, x, u_zero_);
+  calcCostsDiff(d, x, u_zero_);
+}
+
+// ---------------------------------------------------------------- Integrators
+IntegratedActionModel::IntegratedActionModel(std::shared_ptr<DifferentialActionModel> differential, double dt)
+    : ActionModel(differential ? differential->state() : nullptr, differential ? differential->nu() : 0),
+      differential_(std::move(differential)), dt_(dt) {
+  if (!(dt > 0.) || !std::isfinite(dt)) throw std::invalid_argument("dt must be > 0, got " + std::to_string(dt));
+  if (differential_->has_control_bounds()) set_control_bounds(differential_->u_lb(), differential_->u_ub());
+}
+
+IntegratedActionDataEuler::IntegratedActionDataEuler(const IntegratedActionModel& m)
+    : ActionData(m), differential(m.differential()->createData()), dx(VectorXd::Zero(m.state()->ndx())),
+      Jx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())), Jdx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())),
+      dx_dx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())), dx_du(MatrixXd::Zero(m.state()->ndx(), m.nu())) {}
+
+IntegratedActionModelEuler::IntegratedActionModelEuler(std::shared_ptr<DifferentialActionModel> d, double dt)
+    : IntegratedActionModel(std::move(d), dt) {}
+std::shared_ptr<ActionData> IntegratedActionModelEuler::createData() const {
+  return std::make_shared<IntegratedActionDataEuler>(*this);
+}
+
+void IntegratedActionModelEuler::calc(ActionData& data, const VecRef& x, const VecRef& u) const {
+  auto& d = static_cast<IntegratedActionDataEuler&>(data);
+  const int nv = state_->nv();
+  differential_->calc(*d.differential, x, u);
+  const auto& a = d.differential->xout;
+  // dx = [v dt + a dt²; a dt]
+  d.dx.head(nv) = (x.tail(nv) + a * dt_) * dt_;
+  d.dx.tail(nv) = a * dt_;
+  state_->integrate(x, d.dx, d.xnext);
+  d.cost = dt_ * d.differential->cost;
+}
+
+void IntegratedActionModelEuler::calcDiff(ActionData& data, const VecRef& x, const VecRef& u) const {
+  auto& d = static_cast<IntegratedActionDataEuler&>(data);
+  const int nv = state_->nv();
+  differential_->calcDiff(*d.differential, x, u);
+  const auto& dd = *d.differential;
+  // ∂dx/∂x = [dt [0 I] + dt² ∂a/∂x; dt ∂a/∂x],  ∂dx/∂u = [dt² ∂a/∂u; dt ∂a/∂u]
+  d.dx_dx.topRows(nv) = dd.Fx * (dt_ * dt_);
+  d.dx_dx.topRightCorner(nv, nv).diagonal().array() += dt_;
+  d.dx_dx.bottomRows(nv) = dd.Fx * dt_;
+  d.dx_du.topRows(nv) = dd.Fu * (dt_ * dt_);
+  d.dx_du.bottomRows(nv) = dd.Fu * dt_;
+  state_->Jintegrate(x, d.dx, d.Jx, Argument::first);
+  state_->Jintegrate(x, d.dx, d.Jdx, Argument::second);
+  d.Fx = d.Jx;
+  d.Fx.noalias() += d.Jdx * d.dx_dx;
+  d.Fu.noalias() = d.Jdx * d.dx_du;
+  d.Lx = dt_ * dd.Lx;
+  d.Lu = dt_ * dd.Lu;
+  d.Lxx = dt_ * dd.Lxx;
+  d.Lxu = dt_ * dd.Lxu;
+  d.Luu = dt_ * dd.Luu;
+}
+
+void IntegratedActionModelEuler::calc(ActionData& data, const VecRef& x) const {
+  auto& d = static_cast<IntegratedActionDataEuler&>(data);
+  differential_->calc(*d.differential, x);
+  d.xnext = x;
+  d.cost = d.differential->cost;
+}
+void IntegratedActionModelEuler::calcDiff(ActionData& data, const VecRef& x) const {
+  auto& d = static_cast<IntegratedActionDataEuler&>(data);
+  differential_->calcDiff(*d.differential, x);
+  d.Fx.setIdentity();
+  d.Lx = d.differential->Lx;
+  d.Lxx = d.differential->Lxx;
+}
+
+IntegratedActionDataRK4::IntegratedActionDataRK4(const IntegratedActionModel& m) : ActionData(m) {
+  const int ndx = m.state()->ndx(), nu = m.nu();
+  for (int i = 0; i < 4; ++i) {
+    stage[i] = m.differential()->createData();
+    y[i] = m.state()->zero();
+    k[i] = VectorXd::Zero(ndx);
+    dy_dx[i] = MatrixXd::Zero(ndx, ndx);
+    dy_du[i] = MatrixXd::Zero(ndx, nu);
+    dk_dx[i] = MatrixXd::Zero(ndx, ndx);
+    dk_du[i] = MatrixXd::Zero(ndx, nu);
+  }
+  dx = VectorXd::Zero(ndx);
+  hk = VectorXd::Zero(ndx);
+  Jx = MatrixXd::Zero(ndx, ndx);
+  Jdx = MatrixXd::Zero(ndx, ndx);
+  tmp_x = MatrixXd::Zero(ndx, ndx);
+  tmp_u = MatrixXd::Zero(ndx, nu);
+}
+
+IntegratedActionModelRK4::IntegratedActionModelRK4(std::shared_ptr<DifferentialActionModel> d, double dt)
+    : IntegratedActionModel(std::move(d), dt) {}
+std::shared_ptr<ActionData> IntegratedActionModelRK4::createData() const {
+  return std::make_shared<IntegratedActionDataRK4>(*this);
+}
+
+namespace {
+constexpr double rk4_point[4] = {0., 0.5, 0.5, 1.};      // yᵢ = x ⊕ (cᵢ dt) kᵢ₋₁
+constexpr double rk4_weight[4] = {1., 2., 2., 1.};       // x' = x ⊕ dt/6 Σ wᵢ kᵢ
+}  // namespace
+
+void IntegratedActionModelRK4::calc(ActionData& data, const VecRef& x, const VecRef& u) const {
+  auto& d = static_cast<IntegratedActionDataRK4&>(data);
+  const int nv = state_->nv();
+  d.cost = 0.;
+  d.dx.setZero();
+  for (int i = 0; i < 4; ++i) {
+    if (i == 0) {
+      d.y[0] = x;
+    } else {
+      d.hk = d.k[i - 1] * (rk4_point[i] * dt_);
+      state_->integrate(x, d.hk, d.y[i]);
+    }
+    differential_->calc(*d.stage[i], d.y[i], u);
+    d.k[i].head(nv) = d.y[i].tail(nv);
+    d.k[i].tail(nv) = d.stage[i]->xout;
+    d.dx += (rk4_weight[i] * dt_ / 6.) * d.k[i];
+    d.cost += (rk4_weight[i] * dt_ / 6.) * d.stage[i]->cost;
+  }
+  state_->integrate(x, d.dx, d.xnext);
+}
+
+void IntegratedActionModelRK4::calcDiff(ActionData& data, const VecRef& x, const VecRef& u) const {
+  auto& d = static_cast<IntegratedActionDataRK4&>(data);
+  const int nv = state_->nv();
+  MatrixXd& sum_dk_dx = d.tmp_x;
+  MatrixXd& sum_dk_du = d.tmp_u;
+  sum_dk_dx.setZero();
+  sum_dk_du.setZero();
+  d.Lx.setZero();
+  d.Lu.setZero();
+  d.Lxx.setZero();
+  d.Lxu.setZero();
+  d.Luu.setZero();
+  for (int i = 0; i < 4; ++i) {
+    // dyᵢ/dx = Jint_x + Jint_dx (cᵢ dt) dkᵢ₋₁/dx,  dyᵢ/du = Jint_dx (cᵢ dt) dkᵢ₋₁/du
+    if (i == 0) {
+      d.dy_dx[0].setIdentity();
+      d.dy_du[0].setZero();
+    } else {
+      const double h = rk4_point[i] * dt_;
+      d.hk = d.k[i - 1] * h;
+      state_->Jintegrate(x, d.hk, d.Jx, Argument::first);
+      state_->Jintegrate(x, d.hk, d.Jdx, Argument::second);
+      d.dy_dx[i] = d.Jx;
+      d.dy_dx[i].noalias() += h * d.Jdx * d.dk_dx[i - 1];
+      d.dy_du[i].noalias() = h * d.Jdx * d.dk_du[i - 1];
+    }
+    DifferentialActionData& s = *d.stage[i];
+    differential_->calcDiff(s, d.y[i], u);
+    // kᵢ = [vᵢ; aᵢ]: dkᵢ = [[0 I] dyᵢ; Fx dyᵢ + Fu du]
+    d.dk_dx[i].topRows(nv) = d.dy_dx[i].bottomRows(nv);
+    d.dk_dx[i].bottomRows(nv).noalias() = s.Fx * d.dy_dx[i];
+    d.dk_du[i].topRows(nv) = d.dy_du[i].bottomRows(nv);
+    d.dk_du[i].bottomRows(nv) = s.Fu;
+    d.dk_du[i].bottomRows(nv).noalias() += s.Fx * d.dy_du[i];
+    const double w = rk4_weight[i] * dt_ / 6.;
+    sum_dk_dx += w * d.dk_dx[i];
+    sum_dk_du += w * d.dk_du[i];
+    // cost wᵢ ℓ(yᵢ(x, u), u), Gauss–Newton through dyᵢ
+    const MatrixXd& Yx = d.dy_dx[i];
+    const MatrixXd& Yu = d.dy_du[i];
+    d.Lx.noalias() += w * Yx.transpose() * s.Lx;
+    d.Lu.noalias() += w * (s.Lu + Yu.transpose() * s.Lx);
+    d.Lxx.noalias() += w * Yx.transpose() * s.Lxx * Yx;
+    d.Lxu.noalias() += w * Yx.transpose() * (s.Lxx * Yu + s.Lxu);
+    d.Luu.noalias() += w * (s.Luu + Yu.transpose() * s.Lxx * Yu + Yu.transpose() * s.Lxu + s.Lxu.transpose() * Yu);
+  }
+  state_->Jintegrate(x, d.dx, d.Jx, Argument::first);
+  state_->Jintegrate(x, d.dx, d.Jdx, Argument::second);
+  d.Fx = d.Jx;
+  d.Fx.noalias() += d.Jdx * sum_dk_dx;
+  d.Fu.noalias() = d.Jdx * sum_dk_du;
+}
+
+void IntegratedActionModelRK4::calc(ActionData& data, const VecRef& x) const {
+  auto& d = static_cast<IntegratedActionDataRK4&>(data);
+  differential_->calc(*d.stage[0], x);
+  d.xnext = x;
+  d.cost = d.stage[0]->cost;
+}
+void IntegratedActionModelRK4::calcDiff(ActionData& data, const VecRef& x) const {
+  auto& d = static_cast<IntegratedActionDataRK4&>(data);
+  differential_->calcDiff(*d.stage[0], x);
+  d.Fx.setIdentity();
+  d.Lx = d.stage[0]->Lx;
+  d.Lxx = d.stage[0]->Lxx;
+}
+
+// ---------------------------------------------------------------- ShootingProblem
+ShootingProblem::ShootingProblem(const VecRef& x0, std::vector<std::shared_ptr<ActionModel>> running,
+                                 std::shared_ptr<ActionModel> terminal)
+    : x0_(x0), running_(std::move(running)), terminal_(std::move(terminal)) {
+  if (running_.empty()) throw std::invalid_argument("running_models is empty: a problem needs at least one node");
+  if (!terminal_) throw std::invalid_argument("terminal_model is null");
+  for (std::size_t i = 0; i < running_.size(); ++i)
+    if (!running_[i]) throw std::invalid_argument("running_models[" + std::to_string(i) + "] is null");
+  running_[0]->state()->check_state("x0", x0);
+  for (std::size_t i = 0; i + 1 < running_.size(); ++i)
+    if (running_[i]->state()->nx() != running_[i + 1]->state()->nx() ||
+        running_[i]->state()->ndx() != running_[i + 1]->state()->ndx())
+      throw std::invalid_argument("running_models[" + std::to_string(i + 1) + "] has a different state than node " +
+                                  std::to_string(i));
+  if (terminal_->state()->ndx() != running_.back()->state()->ndx())
+    throw std::invalid_argument("terminal_model has a different state than the running models");
+  for (const auto& m : running_) running_data_.push_back(m->createData());
+  terminal_data_ = terminal_->createData();
+}
+
+void ShootingProblem::set_x0(const VecRef& x0) {
+  running_[0]->state()->check_state("x0", x0);
+  x0_ = x0;
+}
+
+void ShootingProblem::set_nthreads(int n) {
+  if (n < 1) throw std::invalid_argument("nthreads must be ≥ 1, got " + std::to_string(n));
+  nthreads_ = n;
+}
+
+void ShootingProblem::check_trajectory(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) const {
+  check_size("xs (number of states)", long(xs.size()), long(T() + 1));
+  check_size("us (number of controls)", long(us.size()), long(T()));
+  for (std::size_t i = 0; i < T(); ++i) {
+    running_[i]->state()->check_state("xs[" + std::to_string(i) + "]", xs[i]);
+    check_vector("us[" + std::to_string(i) + "]", us[i], running_[i]->nu());
+  }
+  terminal_->state()->check_state("xs[" + std::to_string(T()) + "]", xs[T()]);
+}
+
+double ShootingProblem::calc(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) {
+  const long n = long(T());
+#pragma omp parallel for num_threads(nthreads_) schedule(static) if (nthreads_ > 1)
+  for (long i = 0; i < n; ++i) running_[i]->calc(*running_data_[i], xs[i], us[i]);
+  terminal_->calc(*terminal_data_, xs.back());
+  cost_ = terminal_data_->cost;
+  for (long i = 0; i < n; ++i) cost_ += running_data_[i]->cost;
+  return cost_;
+}
+
+void ShootingProblem::calcDiff(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) {
+  const long n = long(T());
+#pragma omp parallel for num_threads(nthreads_) schedule(static) if (nthreads_ > 1)
+  for (long i = 0; i < n; ++i) running_[i]->calcDiff(*running_data_[i], xs[i], us[i]);
+  terminal_->calcDiff(*terminal_data_, xs.back());
+}
+
+double ShootingProblem::rollout(const std::vector<VectorXd>& us, std::vector<VectorXd>& xs) {
+  xs.resize(T() + 1);
+  xs[0] = x0_;
+  cost_ = 0.;
+  for (std::size_t i = 0; i < T(); ++i) {
+    running_[i]->calc(*running_data_[i], xs[i], us[i]);
+    xs[i + 1] = running_data_[i]->xnext;
+    cost_ += running_data_[i]->cost;
+  }
+  terminal_->calc(*terminal_data_, xs.back());
+  return cost_ += terminal_data_->cost;
+}
+
+std::vector<VectorXd> ShootingProblem::rollout(const std::vector<VectorXd>& us) {
+  check_size("us (number of controls)", long(us.size()), long(T()));
+  for (std::size_t i = 0; i < T(); ++i) check_vector("us[" + std::to_string(i) + "]", us[i], running_[i]->nu());
+  std::vector<VectorXd> xs;
+  rollout(us, xs);
+  return xs;
+}
+
+std::vector<VectorXd> ShootingProblem::quasiStatic(const std::vector<VectorXd>& xs) {
+  check_size("xs (number of states)", long(xs.size()), long(T()));
+  std::vector<VectorXd> us(T());
+  for (std::size_t i = 0; i < T(); ++i) {
+    running_[i]->state()->check_state("xs[" + std::to_string(i) + "]", xs[i]);
+    us[i] = VectorXd::Zero(running_[i]->nu());
+    running_[i]->quasiStatic(*running_data_[i], us[i], xs[i]);
+  }
+  return us;
+}
+
+// ---------------------------------------------------------------- Unicycle
+ActionModelUnicycle::ActionModelUnicycle(double dt, double wx, double wu)
+    : ActionModel(std::make_shared<StateVector>(3), 2), dt_(dt), wx_(wx), wu_(wu) {
+  if (!(dt > 0.)) throw std::invalid_argument("dt must be > 0, got " + std::to_string(dt));
+}
+void ActionModelUnicycle::calc(ActionData& d, const VecRef& x, const VecRef& u) const {
+  const double c = std::cos(x[2]), s = std::sin(x[2]);
+  d.xnext << x[0] + c * u[0] * dt_, x[1] + s * u[0] * dt_, x[2] + u[1] * dt_;
+  d.cost = 0.5 * wx_ * wx_ * x.squaredNorm() + 0.5 * wu_ * wu_ * u.squaredNorm();
+}
+void ActionModelUnicycle::calcDiff(ActionData& d, const VecRef& x, const VecRef& u) const {
+  const double c = std::cos(x[2]), s = std::sin(x[2]);
+  d.Fx.setIdentity();
+  d.Fx(0, 2) = -s * u[0] * dt_;
+  d.Fx(1, 2) = c * u[0] * dt_;
+  d.Fu.setZero();
+  d.Fu(0, 0) = c * dt_;
+  d.Fu(1, 0) = s * dt_;
+  d.Fu(2, 1) = dt_;
+  d.Lx = wx_ * wx_ * x;
+  d.Lu = wu_ * wu_ * u;
+  d.Lxx.setZero();
+  d.Lxx.diagonal().setConstant(wx_ * wx_);
+  d.Luu.setZero();
+  d.Luu.diagonal().setConstant(wu_ * wu_);
+  d.Lxu.setZero();
+}
+void ActionModelUnicycle::calc(ActionData& d, const VecRef& x) const {
+  d.xnext = x;
+  d.cost = 0.5 * wx_ * wx_ * x.squaredNorm();
+}
+void ActionModelUnicycle::calcDiff(ActionData& d, const VecRef& x) const {
+  d.Fx.setIdentity();
+  d.Lx = wx_ * wx_ * x;
+  d.Lxx.setZero();
+  d.Lxx.diagonal().setConstant(wx_ * wx_);
+}
+
+// ---------------------------------------------------------------- LQR
+ActionModelLQR::ActionModelLQR(const MatRef& A, const MatRef& B, const MatRef& Q, const MatRef& R, const MatRef& N,
+                               const VecRef& f, const VecRef& q, const VecRef& r)
+    : ActionModel(std::make_shared<StateVector>(int(A.rows())), int(B.cols())), A_(A), B_(B), Q_(Q), R_(R), N_(N),
+      f_(f), q_(q), r_(r) {
+  const long nx = A.rows(), nu = B.cols();
+  check_size("A columns", A.cols(), nx);
+  check_size("B rows", B.rows(), nx);
+  check_size("Q rows", Q.rows(), nx);
+  check_size("Q columns", Q.cols(), nx);
+  check_size("R rows", R.rows(), nu);
+  check_size("R columns", R.cols(), nu);
+  check_size("N rows", N.rows(), nx);
+  check_size("N columns", N.cols(), nu);
+  check_size("f", f.size(), nx);
+  check_size("q", q.size(), nx);
+  check_size("r", r.size(), nu);
+}
+std::shared_ptr<ActionModelLQR> ActionModelLQR::random(int nx, int nu, unsigned seed) {
+  if (nx <= 0 || nu < 0) throw std::invalid_argument("LQR: nx must be > 0 and nu ≥ 0");
+  std::mt19937 gen(seed);
+  std::normal_distribution<double> n01(0., 1.);
+  auto randn = [&](long r, long c) {
+    MatrixXd M(r, c);
+    for (long i = 0; i < r; ++i)
+      for (long j = 0; j < c; ++j) M(i, j) = n01(gen);
+    return M;
+  };
+  MatrixXd A = MatrixXd::Identity(nx, nx) + 0.1 * randn(nx, nx);
+  MatrixXd B = randn(nx, nu);
+  MatrixXd L = randn(nx, nx), Lr = randn(nu, nu);
+  MatrixXd Q = L * L.transpose() / nx + MatrixXd::Identity(nx, nx);
+  MatrixXd R = Lr * Lr.transpose() / std::max(nu, 1) + MatrixXd::Identity(nu, nu);
+  MatrixXd N = 0.1 * randn(nx, nu);
+  VectorXd f = 0.1 * randn(nx, 1), q = randn(nx, 1), r = randn(nu, 1);
+  return std::make_shared<ActionModelLQR>(A, B, Q, R, N, f, q, r);
+}
+void ActionModelLQR::calc(ActionData& d, const VecRef& x, const VecRef& u) const {
+  d.xnext.noalias() = A_ * x;
+  d.xnext.noalias() += B_ * u;
+  d.xnext += f_;
+  d.cost = 0.5 * x.dot(Q_ * x) + 0.5 * u.dot(R_ * u) + x.dot(N_ * u) + q_.dot(x) + r_.dot(u);
+}
+void ActionModelLQR::calcDiff(ActionData& d, const VecRef& x, const VecRef& u) const {
+  d.Fx = A_;
+  d.Fu = B_;
+  d.Lx = q_;
+  d.Lx.noalias() += Q_ * x;
+  d.Lx.noalias() += N_ * u;
+  d.Lu = r_;
+  d.Lu.noalias() += R_ * u;
+  d.Lu.noalias() += N_.transpose() * x;
+  d.Lxx = Q_;
+  d.Luu = R_;
+  d.Lxu = N_;
+}
+void ActionModelLQR::calc(ActionData& d, const VecRef& x) const {
+  d.xnext = x;
+  d.cost = 0.5 * x.dot(Q_ * x) + q_.dot(x);
+}
+void ActionModelLQR::calcDiff(ActionData& d, const VecRef& x) const {
+  d.Fx.setIdentity();
+  d.Lx = q_;
+  d.Lx.noalias() += Q_ * x;
+  d.Lxx = Q_;
+}
+
+// ---------------------------------------------------------------- Cart-pole
+DifferentialActionModelCartpole::DifferentialActionModelCartpole(std::shared_ptr<CostSum> costs, double mc, double mp,
+                                                                 double l, double g)
+    : DifferentialActionModel(std::make_shared<StateVector>(4), 1, std::move(costs)), mc_(mc), mp_(mp), l_(l), g_(g) {
+  if (!(mc > 0.) || !(mp > 0.) || !(l > 0.)) throw std::invalid_argument("cart-pole: masses and length must be > 0");
+}
+
+std::shared_ptr<DifferentialActionModelCartpole> DifferentialActionModelCartpole::withDefaultCosts(const VecRef& target,
+                                                                                                   bool terminal) {
+  auto state = std::make_shared<StateVector>(4);
+  auto costs = std::make_shared<CostSum>(state, 1);
+  VectorXd w(4);
+  w << 1., 10., 0.1, 0.1;
+  costs->add("state", std::make_shared<ResidualState>(state, target, 1), terminal ? 1000. : 1.,
+             std::make_shared<ActivationWeightedQuadratic>(w));
+  if (!terminal) costs->add("control", std::make_shared<ResidualControl>(state, VectorXd::Zero(1)), 1e-2);
+  return std::make_shared<DifferentialActionModelCartpole>(costs);
+}
+
+void DifferentialActionModelCartpole::calcDynamics(DifferentialActionData& d, const VecRef& x, const VecRef& u) const {
+  const double s = std::sin(x[1]), c = std::cos(x[1]), w = x[3], f = u[0];
+  const double mu = mc_ + mp_ * s * s;
+  d.xout[0] = (f + mp_ * s * (l_ * w * w + g_ * c)) / mu;
+  d.xout[1] = -(f * c + mp_ * l_ * w * w * s * c + (mc_ + mp_) * g_ * s) / (l_ * mu);
+}
+
+void DifferentialActionModelCartpole::calcDynamicsDiff(DifferentialActionData& d, const VecRef& x, const VecRef& u) const {
+  const double s = std::sin(x[1]), c = std::cos(x[1]), w = x[3], f = u[0];
+  const double mu = mc_ + mp_ * s * s, dmu = 2. * mp_ * s * c;
+  const double n1 = f + mp_ * s * (l_ * w * w + g_ * c);
+  const double n2 = -(f * c + mp_ * l_ * w * w * s * c + (mc_ + mp_) * g_ * s);
+  const double dn1_dth = mp_ * (l_ * w * w * c + g_ * (c * c - s * s));
+  const double dn2_dth = -(-f * s + mp_ * l_ * w * w * (c * c - s * s) + (mc_ + mp_) * g_ * c);
+  d.Fx.setZero();
+  // quotient rule on n / μ(θ)
+  d.Fx(0, 1) = (dn1_dth * mu - n1 * dmu) / (mu * mu);
+  d.Fx(0, 3) = 2. * mp_ * s * l_ * w / mu;
+  d.Fx(1, 1) = (dn2_dth * mu - n2 * dmu) / (l_ * mu * mu);
+  d.Fx(1, 3) = -2. * mp_ * l_ * w * s * c / (l_ * mu);
+  d.Fu(0, 0) = 1. / mu;
+  d.Fu(1, 0) = -c / (l_ * mu);
+}
+
+}  // namespace locomo

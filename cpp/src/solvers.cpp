@@ -1,0 +1,607 @@
+// DDP, FDDP, Box-(F)DDP and the reference KKT solver (see solvers.hpp for the equations).
+#include "locomo/core/solvers.hpp"
+
+#include <Eigen/SparseCore>
+#include <Eigen/SparseLU>
+#include <cstdio>
+
+namespace locomo {
+
+const char* to_string(SolverStatus s) {
+  switch (s) {
+    case SolverStatus::not_started: return "not_started";
+    case SolverStatus::converged: return "converged";
+    case SolverStatus::max_iterations: return "max_iterations";
+    case SolverStatus::line_search_failed: return "line_search_failed";
+    case SolverStatus::regularization_limit: return "regularization_limit";
+    case SolverStatus::non_finite: return "non_finite";
+  }
+  return "unknown";
+}
+
+// ---------------------------------------------------------------- callbacks
+void CallbackVerbose::on_start(const Solver&) {
+  std::printf("%5s %14s %11s %11s %9s %9s %11s\n", "iter", "cost", "stop", "|grad|", "step", "reg", "|gaps|");
+  std::fflush(stdout);
+}
+void CallbackVerbose::on_iteration(const Solver& s) {
+  std::printf("%5d %14.8e %11.4e %11.4e %9.3e %9.2e %11.4e\n", s.iter(), s.cost(), s.stop(), s.grad(), s.step_length(),
+              s.regularization(), s.gap_norm());
+  std::fflush(stdout);
+}
+void CallbackLogger::on_start(const Solver&) {
+  iterations.clear();
+  costs.clear();
+  stops.clear();
+  grads.clear();
+  steps.clear();
+  regularizations.clear();
+  gaps.clear();
+}
+void CallbackLogger::on_iteration(const Solver& s) {
+  iterations.push_back(s.iter());
+  costs.push_back(s.cost());
+  stops.push_back(s.stop());
+  grads.push_back(s.grad());
+  steps.push_back(s.step_length());
+  regularizations.push_back(s.regularization());
+  gaps.push_back(s.gap_norm());
+}
+
+// ---------------------------------------------------------------- Solver
+Solver::Solver(std::shared_ptr<ShootingProblem> problem) : problem_(std::move(problem)) {
+  if (!problem_) throw std::invalid_argument("problem is null");
+  const auto& models = problem_->running_models();
+  const std::size_t T = problem_->T();
+  xs_.resize(T + 1);
+  us_.resize(T);
+  fs_.resize(T + 1);
+  k_.resize(T);
+  K_.resize(T);
+  for (std::size_t t = 0; t < T; ++t) {
+    xs_[t] = models[t]->state()->zero();
+    us_[t] = VectorXd::Zero(models[t]->nu());
+    fs_[t] = VectorXd::Zero(models[t]->state()->ndx());
+    k_[t] = VectorXd::Zero(models[t]->nu());
+    K_[t] = MatrixXd::Zero(models[t]->nu(), models[t]->state()->ndx());
+  }
+  xs_[T] = problem_->terminal_model()->state()->zero();
+  fs_[T] = VectorXd::Zero(problem_->terminal_model()->state()->ndx());
+}
+
+void Solver::setWarmStart(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us) {
+  const std::size_t T = problem_->T();
+  if (!init_us.empty()) {
+    check_size("init_us (number of controls)", long(init_us.size()), long(T));
+    for (std::size_t t = 0; t < T; ++t) {
+      check_vector("init_us[" + std::to_string(t) + "]", init_us[t], problem_->running_models()[t]->nu());
+      us_[t] = init_us[t];
+    }
+  } else {
+    for (auto& u : us_) u.setZero();
+  }
+  if (!init_xs.empty()) {
+    check_size("init_xs (number of states)", long(init_xs.size()), long(T + 1));
+    for (std::size_t t = 0; t <= T; ++t) {
+      const auto& state = t < T ? problem_->running_models()[t]->state() : problem_->terminal_model()->state();
+      state->check_state("init_xs[" + std::to_string(t) + "]", init_xs[t]);
+      xs_[t] = init_xs[t];
+    }
+    is_feasible_ = false;
+  } else {
+    problem_->rollout(us_, xs_);
+    is_feasible_ = true;
+  }
+}
+
+void Solver::finish(SolverStatus status, const std::string& message) {
+  status_ = status;
+  status_message_ = message;
+}
+void Solver::notifyStart() {
+  for (auto& c : callbacks_) c->on_start(*this);
+}
+void Solver::notifyIteration() {
+  for (auto& c : callbacks_) c->on_iteration(*this);
+}
+double Solver::gapsInfNorm() const {
+  double n = 0.;
+  for (const auto& f : fs_) n = std::max(n, f.lpNorm<Eigen::Infinity>());
+  return n;
+}
+
+// ---------------------------------------------------------------- BoxQP
+BoxQP::BoxQP(int n)
+    : n_(n), free_(std::size_t(n), true), free_idx_(std::size_t(n), 0), Hff_(MatrixXd::Zero(n, n)), rhs_(),
+      g_(VectorXd::Zero(n)), dx_(VectorXd::Zero(n)), Hz_(VectorXd::Zero(n)), x_try_(VectorXd::Zero(n)), gf_(VectorXd::Zero(n)) {}
+
+void BoxQP::factorizeFree(const MatRef& H) {
+  nfree_ = 0;
+  for (int i = 0; i < n_; ++i)
+    if (free_[std::size_t(i)]) free_idx_[std::size_t(nfree_++)] = i;
+  for (int a = 0; a < nfree_; ++a)
+    for (int b = 0; b < nfree_; ++b) Hff_(a, b) = H(free_idx_[std::size_t(a)], free_idx_[std::size_t(b)]);
+}
+
+bool BoxQP::solve(const MatRef& H, const VecRef& q, const VecRef& lb, const VecRef& ub, VecOut x) {
+  auto value = [&](const VectorXd& z) {
+    Hz_.noalias() = H * z;
+    return 0.5 * z.dot(Hz_) + q.dot(z);
+  };
+  x = x.cwiseMax(lb).cwiseMin(ub);
+  for (int it = 0; it < max_iter_; ++it) {
+    g_.noalias() = H * x;
+    g_ += q;
+    // clamped: on a bound with the gradient pushing outwards
+    for (int i = 0; i < n_; ++i)
+      free_[std::size_t(i)] = !((x[i] <= lb[i] && g_[i] > 0.) || (x[i] >= ub[i] && g_[i] < 0.));
+    factorizeFree(H);
+    if (nfree_ == 0) return true;
+    double gnorm = 0.;
+    for (int a = 0; a < nfree_; ++a) gnorm = std::max(gnorm, std::abs(g_[free_idx_[std::size_t(a)]]));
+    Eigen::Ref<MatrixXd> Hff(Hff_.topLeftCorner(nfree_, nfree_));
+    Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Hff);  // in place: Hff_ keeps the factor for feedback()
+    if (llt.info() != Eigen::Success) return false;
+    if (gnorm < 1e-12) return true;
+    // Newton step on the free variables: dx_f = −H_ff⁻¹ g_f, projected line search (Armijo)
+    for (int a = 0; a < nfree_; ++a) gf_[a] = g_[free_idx_[std::size_t(a)]];
+    llt.solveInPlace(gf_.head(nfree_));
+    dx_.setZero();
+    for (int a = 0; a < nfree_; ++a) dx_[free_idx_[std::size_t(a)]] = -gf_[a];
+    x_try_ = x;
+    const double v0 = value(x_try_), slope = g_.dot(dx_);
+    double step = 1.;
+    bool improved = false;
+    while (step > 1e-12) {
+      x_try_ = (x + step * dx_).cwiseMax(lb).cwiseMin(ub);
+      if (value(x_try_) - v0 <= 0.1 * step * slope) {
+        improved = true;
+        break;
+      }
+      step *= 0.5;
+    }
+    if (!improved) return true;  // stationary up to round-off
+    const double change = (x_try_ - x).lpNorm<Eigen::Infinity>();
+    x = x_try_;
+    if (change < 1e-14) return true;
+  }
+  return true;
+}
+
+void BoxQP::feedback(const MatRef& B, MatOut X) {
+  X.setZero();
+  if (nfree_ == 0) return;
+  if (rhs_.rows() < n_ || rhs_.cols() != B.cols()) rhs_.resize(n_, B.cols());  // once per size
+  for (int a = 0; a < nfree_; ++a) rhs_.row(a) = B.row(free_idx_[std::size_t(a)]);
+  // Hff_ holds the Cholesky factor L of H_ff (lower triangle) from solve()
+  auto L = Hff_.topLeftCorner(nfree_, nfree_).triangularView<Eigen::Lower>();
+  auto block = rhs_.topRows(nfree_);
+  L.solveInPlace(block);
+  L.transpose().solveInPlace(block);
+  for (int a = 0; a < nfree_; ++a) X.row(free_idx_[std::size_t(a)]) = -rhs_.row(a);
+}
+
+// ---------------------------------------------------------------- DDP / FDDP
+SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions options)
+    : Solver(std::move(problem)), options_(options) {
+  for (int i = 0; i < 10; ++i) alphas.push_back(std::pow(0.5, i));
+  const std::size_t T = problem_->T();
+  const auto& models = problem_->running_models();
+  auto ndx_at = [&](std::size_t t) {
+    return t < T ? models[t]->state()->ndx() : problem_->terminal_model()->state()->ndx();
+  };
+  xs_try_ = xs_;
+  us_try_ = us_;
+  for (std::size_t t = 0; t <= T; ++t) {
+    const int ndx = ndx_at(t);
+    Vx_.push_back(VectorXd::Zero(ndx));
+    Vxx_.push_back(MatrixXd::Zero(ndx, ndx));
+    dx_.push_back(VectorXd::Zero(ndx));
+    Vxp_.push_back(VectorXd::Zero(ndx));
+  }
+  for (std::size_t t = 0; t < T; ++t) {
+    const int ndx = ndx_at(t), nu = models[t]->nu();
+    Qx_.push_back(VectorXd::Zero(ndx));
+    Qu_.push_back(VectorXd::Zero(nu));
+    du_.push_back(VectorXd::Zero(nu));
+    du_lb_.push_back(VectorXd::Zero(nu));
+    du_ub_.push_back(VectorXd::Zero(nu));
+    Qxx_.push_back(MatrixXd::Zero(ndx, ndx));
+    Qux_.push_back(MatrixXd::Zero(nu, ndx));
+    Quu_.push_back(MatrixXd::Zero(nu, nu));
+    FxTVxx_.push_back(MatrixXd::Zero(ndx, ndx_at(t + 1)));
+    FuTVxx_.push_back(MatrixXd::Zero(nu, ndx_at(t + 1)));
+    Quu_llt_.emplace_back(nu);
+    qp_.emplace_back(nu);
+  }
+  xnext_ = problem_->x0();
+}
+
+void SolverDDP::computeGaps() {
+  const std::size_t T = problem_->T();
+  const auto& models = problem_->running_models();
+  const auto& datas = problem_->running_datas();
+  models[0]->state()->diff(xs_[0], problem_->x0(), fs_[0]);
+  for (std::size_t t = 0; t < T; ++t) {
+    const auto& state = t + 1 < T ? models[t + 1]->state() : problem_->terminal_model()->state();
+    state->diff(xs_[t + 1], datas[t]->xnext, fs_[t + 1]);
+  }
+  gap_norm_ = gapsInfNorm();
+}
+
+bool SolverDDP::evaluate(bool recalc) {
+  if (recalc || !data_current_) cost_ = problem_->calc(xs_, us_);
+  data_current_ = true;
+  if (!std::isfinite(cost_)) return false;
+  problem_->calcDiff(xs_, us_);
+  computeGaps();
+  if (is_feasible_ || gap_norm_ == 0.) {
+    is_feasible_ = true;
+    for (auto& f : fs_) f.setZero();
+    gap_norm_ = 0.;
+  }
+  return std::isfinite(gap_norm_);
+}
+
+void SolverDDP::clampControl(std::size_t t, VecOut u) const {
+  const auto& m = problem_->running_models()[t];
+  if (options_.box && m->has_control_bounds()) u = u.cwiseMax(m->u_lb()).cwiseMin(m->u_ub());
+}
+
+static void symmetrize(MatrixXd& M) {
+  for (Eigen::Index i = 0; i < M.rows(); ++i)
+    for (Eigen::Index j = i + 1; j < M.cols(); ++j) M(i, j) = M(j, i) = 0.5 * (M(i, j) + M(j, i));
+}
+
+bool SolverDDP::backwardPass() {
+  const std::size_t T = problem_->T();
+  const auto& models = problem_->running_models();
+  const auto& datas = problem_->running_datas();
+  const auto& dT = *problem_->terminal_data();
+  Vx_[T] = dT.Lx;
+  Vxx_[T] = dT.Lxx;
+  Vxx_[T].diagonal().array() += reg_;
+  stop_ = 0.;
+  for (long t = long(T) - 1; t >= 0; --t) {
+    const ActionData& d = *datas[std::size_t(t)];
+    const int nu = models[std::size_t(t)]->nu();
+    // V'x at the end of the gap: Vx' + Vxx' f̄' (gaps are zero when feasible)
+    Vxp_[t + 1] = Vx_[t + 1];
+    if (!is_feasible_) Vxp_[t + 1].noalias() += Vxx_[t + 1] * fs_[t + 1];
+    FxTVxx_[t].noalias() = d.Fx.transpose() * Vxx_[t + 1];
+    Qxx_[t] = d.Lxx;
+    Qxx_[t].noalias() += FxTVxx_[t] * d.Fx;
+    Qx_[t] = d.Lx;
+    Qx_[t].noalias() += d.Fx.transpose() * Vxp_[t + 1];
+    Vx_[t] = Qx_[t];
+    Vxx_[t] = Qxx_[t];
+    if (nu > 0) {
+      FuTVxx_[t].noalias() = d.Fu.transpose() * Vxx_[t + 1];
+      Qux_[t] = d.Lxu.transpose();
+      Qux_[t].noalias() += FuTVxx_[t] * d.Fx;
+      Quu_[t] = d.Luu;
+      Quu_[t].noalias() += FuTVxx_[t] * d.Fu;
+      Qu_[t] = d.Lu;
+      Qu_[t].noalias() += d.Fu.transpose() * Vxp_[t + 1];
+      Quu_[t].diagonal().array() += reg_;
+      const auto& m = *models[std::size_t(t)];
+      if (options_.box && m.has_control_bounds()) {
+        // k = argmin ½ kᵀQuu k + Quᵀk  s.t.  lb − u ≤ k ≤ ub − u  (projected Newton), K = 0 on clamped rows
+        k_[t].setZero();
+        du_lb_[t] = m.u_lb() - us_[t];
+        du_ub_[t] = m.u_ub() - us_[t];
+        BoxQP& qp = qp_[std::size_t(t)];
+        if (!qp.solve(Quu_[t], Qu_[t], du_lb_[t], du_ub_[t], k_[t])) return false;
+        qp.feedback(Qux_[t], K_[t]);
+        for (int i = 0; i < nu; ++i)
+          if (qp.is_free(i)) stop_ += Qu_[t][i] * Qu_[t][i];
+        // general value update for any (K, k): Vx = Qx + Kᵀ Quu k + Kᵀ Qu + Quxᵀ k, Vxx = Qxx + Kᵀ Quu K + Kᵀ Qux + Quxᵀ K
+        du_[t].noalias() = Quu_[t] * k_[t];
+        du_[t] += Qu_[t];
+        Vx_[t].noalias() += K_[t].transpose() * du_[t];
+        Vx_[t].noalias() += Qux_[t].transpose() * k_[t];
+        FuTVxx_[t].noalias() = Quu_[t] * K_[t];
+        FuTVxx_[t] += Qux_[t];
+        Vxx_[t].noalias() += K_[t].transpose() * FuTVxx_[t];
+        Vxx_[t].noalias() += Qux_[t].transpose() * K_[t];
+      } else {
+        Eigen::LLT<MatrixXd>& llt = Quu_llt_[std::size_t(t)];
+        llt.compute(Quu_[t]);
+        if (llt.info() != Eigen::Success) return false;
+        // k = −Quu⁻¹ Qu, K = −Quu⁻¹ Qux;  Vx = Qx + Quxᵀ k, Vxx = Qxx + Quxᵀ K
+        k_[t] = -Qu_[t];
+        llt.solveInPlace(k_[t]);
+        K_[t] = -Qux_[t];
+        llt.solveInPlace(K_[t]);
+        stop_ += Qu_[t].squaredNorm();
+        Vx_[t].noalias() += Qux_[t].transpose() * k_[t];
+        Vxx_[t].noalias() += Qux_[t].transpose() * K_[t];
+      }
+    }
+    symmetrize(Vxx_[t]);
+    Vxx_[t].diagonal().array() += reg_;
+    if (!Vx_[t].allFinite() || !Vxx_[t].allFinite()) return false;
+  }
+  return true;
+}
+
+void SolverDDP::expectedImprovement() {
+  // Linear rollout of the full step: δx₀ = f̄₀, δuᵢ = kᵢ + Kᵢ δxᵢ, δxᵢ₊₁ = Fx δxᵢ + Fu δuᵢ + f̄ᵢ₊₁.
+  // The FDDP step of length α is α (δx, δu) on this model, so ΔJ(α) = α d1 + ½ α² d2 with
+  // d1 = Σ ℓxᵀδx + ℓuᵀδu, d2 = Σ δxᵀℓxx δx + 2 δxᵀℓxu δu + δuᵀℓuu δu.
+  const std::size_t T = problem_->T();
+  const auto& datas = problem_->running_datas();
+  const auto& dT = *problem_->terminal_data();
+  d1_ = d2_ = 0.;
+  dx_[0] = fs_[0];
+  for (std::size_t t = 0; t < T; ++t) {
+    const ActionData& d = *datas[t];
+    du_[t] = k_[t];
+    du_[t].noalias() += K_[t] * dx_[t];
+    dx_[t + 1] = fs_[t + 1];
+    dx_[t + 1].noalias() += d.Fx * dx_[t];
+    dx_[t + 1].noalias() += d.Fu * du_[t];
+    Vxp_[t].noalias() = d.Lxx * dx_[t];  // scratch: ℓxx δx + 2 ℓxu δu
+    Vxp_[t].noalias() += 2. * d.Lxu * du_[t];
+    du_lb_[t].noalias() = d.Luu * du_[t];  // scratch: ℓuu δu
+    d1_ += d.Lx.dot(dx_[t]) + d.Lu.dot(du_[t]);
+    d2_ += dx_[t].dot(Vxp_[t]) + du_[t].dot(du_lb_[t]);
+  }
+  Vxp_[T].noalias() = dT.Lxx * dx_[T];
+  d1_ += dT.Lx.dot(dx_[T]);
+  d2_ += dx_[T].dot(Vxp_[T]);
+  grad_ = std::abs(d1_);
+}
+
+double SolverDDP::forwardPass(double alpha) {
+  const std::size_t T = problem_->T();
+  const auto& models = problem_->running_models();
+  const auto& datas = problem_->running_datas();
+  const bool close_all = !options_.feasibility_driven || is_feasible_ || alpha == 1.;
+  double cost = 0.;
+  xnext_ = problem_->x0();
+  for (std::size_t t = 0; t < T; ++t) {
+    const auto& state = *models[t]->state();
+    // FDDP: x̂ᵢ = f(x̂ᵢ₋₁, ûᵢ₋₁) ⊕ (α − 1) f̄ᵢ
+    if (close_all) {
+      xs_try_[t] = xnext_;
+    } else {
+      dx_[t] = (alpha - 1.) * fs_[t];
+      state.integrate(xnext_, dx_[t], xs_try_[t]);
+    }
+    state.diff(xs_[t], xs_try_[t], dx_[t]);
+    us_try_[t] = us_[t];
+    us_try_[t].noalias() += alpha * k_[t];
+    us_try_[t].noalias() += K_[t] * dx_[t];
+    clampControl(t, us_try_[t]);
+    models[t]->calc(*datas[t], xs_try_[t], us_try_[t]);
+    cost += datas[t]->cost;
+    xnext_ = datas[t]->xnext;
+    if (!std::isfinite(cost) || !xnext_.allFinite()) return std::numeric_limits<double>::infinity();
+  }
+  const auto& tstate = *problem_->terminal_model()->state();
+  if (close_all) {
+    xs_try_[T] = xnext_;
+  } else {
+    dx_[T] = (alpha - 1.) * fs_[T];
+    tstate.integrate(xnext_, dx_[T], xs_try_[T]);
+  }
+  problem_->terminal_model()->calc(*problem_->terminal_data(), xs_try_[T]);
+  cost += problem_->terminal_data()->cost;
+  return std::isfinite(cost) ? cost : std::numeric_limits<double>::infinity();
+}
+
+bool SolverDDP::solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, int max_iter,
+                      bool is_feasible, double init_reg) {
+  if (max_iter < 0) throw std::invalid_argument("max_iter must be ≥ 0, got " + std::to_string(max_iter));
+  if (!(init_reg < 0.) && !std::isfinite(init_reg)) throw std::invalid_argument("init_reg must be finite");
+  setWarmStart(init_xs, init_us);
+  if (!init_xs.empty() && (is_feasible || !options_.feasibility_driven)) {
+    // DDP cannot start from gaps: roll the controls out (keeping the warm-start controls).
+    if (!options_.feasibility_driven) problem_->rollout(us_, xs_);
+    is_feasible_ = true;
+  }
+  for (std::size_t t = 0; t < problem_->T(); ++t) clampControl(t, us_[t]);
+  reg_ = init_reg < 0. ? reg_min : std::max(init_reg, reg_min);
+  iter_ = 0;
+  step_ = 0.;
+  data_current_ = false;
+  status_ = SolverStatus::not_started;
+  notifyStart();
+  if (!evaluate(true)) {
+    finish(SolverStatus::non_finite, "cost or gaps are not finite at the warm start");
+    return false;
+  }
+  while (true) {
+    // backward pass, increasing the regularization until Quu is positive definite
+    while (!backwardPass()) {
+      reg_ *= reg_factor;
+      if (reg_ > reg_max) {
+        finish(SolverStatus::regularization_limit, "Quu not positive definite up to the maximum regularization");
+        return false;
+      }
+    }
+    expectedImprovement();
+    notifyIteration();
+    if (stop_ < th_stop && (is_feasible_ || gap_norm_ <= th_gaps)) {
+      finish(SolverStatus::converged, "stop < th_stop on a feasible trajectory");
+      return true;
+    }
+    if (iter_ >= max_iter) {
+      finish(SolverStatus::max_iterations, "reached max_iter = " + std::to_string(max_iter));
+      return false;
+    }
+    bool accepted = false;
+    for (double alpha : alphas) {
+      cost_try_ = forwardPass(alpha);
+      if (!std::isfinite(cost_try_)) continue;
+      const double dV = cost_ - cost_try_;
+      const double dVexp = -alpha * (d1_ + 0.5 * alpha * d2_);
+      const bool descent = dVexp >= 0.;
+      if ((descent && (std::abs(d1_) < th_grad || dV > th_acceptstep * dVexp)) ||
+          (!descent && !is_feasible_ && dV > th_acceptnegstep * dVexp)) {
+        step_ = alpha;
+        accepted = true;
+        break;
+      }
+    }
+    if (!accepted) {
+      data_current_ = false;
+      step_ = 0.;
+      reg_ *= reg_factor;
+      if (reg_ > reg_max) {
+        finish(SolverStatus::line_search_failed, "no step length decreased the cost, regularization at its maximum");
+        return false;
+      }
+      ++iter_;
+      if (!evaluate(true)) {
+        finish(SolverStatus::non_finite, "non-finite values");
+        return false;
+      }
+      continue;
+    }
+    std::swap(xs_, xs_try_);
+    std::swap(us_, us_try_);
+    cost_ = cost_try_;
+    if (step_ == 1. || !options_.feasibility_driven) is_feasible_ = true;
+    if (step_ > th_stepdec) reg_ = std::max(reg_ / reg_factor, reg_min);
+    if (step_ <= th_stepinc) reg_ *= reg_factor;
+    if (reg_ > reg_max) {
+      finish(SolverStatus::regularization_limit, "step lengths stayed tiny up to the maximum regularization");
+      return false;
+    }
+    ++iter_;
+    if (!evaluate(false)) {
+      finish(SolverStatus::non_finite, "non-finite values after the step");
+      return false;
+    }
+  }
+}
+
+// ---------------------------------------------------------------- KKT
+SolverKKT::SolverKKT(std::shared_ptr<ShootingProblem> problem) : Solver(std::move(problem)) {
+  lambdas_.resize(problem_->T() + 1);
+}
+
+bool SolverKKT::solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, int max_iter,
+                      bool, double init_reg) {
+  if (max_iter < 0) throw std::invalid_argument("max_iter must be ≥ 0, got " + std::to_string(max_iter));
+  setWarmStart(init_xs, init_us);
+  reg_ = init_reg < 0. ? 0. : init_reg;
+  const std::size_t T = problem_->T();
+  const auto& models = problem_->running_models();
+  const auto& datas = problem_->running_datas();
+  // variable layout: [δx₀ … δx_N, δu₀ … δu_{N−1}], then multipliers [λ₀ … λ_N]
+  std::vector<long> xoff(T + 1), uoff(T), coff(T + 1);
+  long n = 0;
+  for (std::size_t t = 0; t <= T; ++t) {
+    xoff[t] = n;
+    n += (t < T ? models[t]->state()->ndx() : problem_->terminal_model()->state()->ndx());
+  }
+  for (std::size_t t = 0; t < T; ++t) {
+    uoff[t] = n;
+    n += models[t]->nu();
+  }
+  long m = 0;
+  for (std::size_t t = 0; t <= T; ++t) {
+    coff[t] = m;
+    m += (t < T ? models[t]->state()->ndx() : problem_->terminal_model()->state()->ndx());
+  }
+  iter_ = 0;
+  step_ = 0.;
+  notifyStart();
+  Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
+  VectorXd rhs(n + m), sol(n + m);
+  while (true) {
+    cost_ = problem_->calc(xs_, us_);
+    if (!std::isfinite(cost_)) {
+      finish(SolverStatus::non_finite, "non-finite cost");
+      return false;
+    }
+    problem_->calcDiff(xs_, us_);
+    models[0]->state()->diff(xs_[0], problem_->x0(), fs_[0]);
+    for (std::size_t t = 0; t < T; ++t) {
+      const auto& state = t + 1 < T ? models[t + 1]->state() : problem_->terminal_model()->state();
+      state->diff(xs_[t + 1], datas[t]->xnext, fs_[t + 1]);
+    }
+    gap_norm_ = gapsInfNorm();
+    std::vector<Eigen::Triplet<double>> trip;
+    auto add_block = [&](long r0, long c0, const MatrixXd& B, double s, bool sym) {
+      for (long i = 0; i < B.rows(); ++i)
+        for (long j = 0; j < B.cols(); ++j)
+          if (B(i, j) != 0.) {
+            trip.emplace_back(r0 + i, c0 + j, s * B(i, j));
+            if (sym) trip.emplace_back(c0 + j, r0 + i, s * B(i, j));
+          }
+    };
+    rhs.setZero();
+    for (std::size_t t = 0; t < T; ++t) {
+      const ActionData& d = *datas[t];
+      add_block(xoff[t], xoff[t], d.Lxx, 1., false);
+      add_block(xoff[t], uoff[t], d.Lxu, 1., true);
+      add_block(uoff[t], uoff[t], d.Luu, 1., false);
+      rhs.segment(xoff[t], d.Lx.size()) = -d.Lx;
+      rhs.segment(uoff[t], d.Lu.size()) = -d.Lu;
+      // constraint t+1: δx_{t+1} − Fx δx_t − Fu δu_t = f̄_{t+1}
+      const long r = n + coff[t + 1];
+      add_block(r, xoff[t + 1], MatrixXd::Identity(d.Fx.rows(), d.Fx.rows()), 1., true);
+      add_block(r, xoff[t], d.Fx, -1., true);
+      add_block(r, uoff[t], d.Fu, -1., true);
+      rhs.segment(r, fs_[t + 1].size()) = fs_[t + 1];
+    }
+    const ActionData& dT = *problem_->terminal_data();
+    add_block(xoff[T], xoff[T], dT.Lxx, 1., false);
+    rhs.segment(xoff[T], dT.Lx.size()) = -dT.Lx;
+    add_block(n, xoff[0], MatrixXd::Identity(fs_[0].size(), fs_[0].size()), 1., true);
+    rhs.segment(n, fs_[0].size()) = fs_[0];
+    if (reg_ > 0.)
+      for (long i = 0; i < n; ++i) trip.emplace_back(i, i, reg_);
+    Eigen::SparseMatrix<double> KKT(n + m, n + m);
+    KKT.setFromTriplets(trip.begin(), trip.end());
+    lu.compute(KKT);
+    if (lu.info() != Eigen::Success) {
+      finish(SolverStatus::non_finite, "KKT matrix is singular");
+      return false;
+    }
+    sol = lu.solve(rhs);
+    if (!sol.allFinite()) {
+      finish(SolverStatus::non_finite, "KKT solve produced non-finite values");
+      return false;
+    }
+    for (std::size_t t = 0; t <= T; ++t) lambdas_[t] = sol.segment(n + coff[t], fs_[t].size());
+    // stop: squared ∞-norm of the Newton step (zero exactly at a KKT point)
+    double step_norm = 0.;
+    for (std::size_t t = 0; t < T; ++t) step_norm = std::max(step_norm, sol.segment(uoff[t], us_[t].size()).lpNorm<Eigen::Infinity>());
+    for (std::size_t t = 0; t <= T; ++t)
+      step_norm = std::max(step_norm, sol.segment(xoff[t], fs_[t].size()).lpNorm<Eigen::Infinity>());
+    grad_ = 0.;
+    for (std::size_t t = 0; t < T; ++t)
+      grad_ += datas[t]->Lx.dot(sol.segment(xoff[t], fs_[t].size())) + datas[t]->Lu.dot(sol.segment(uoff[t], us_[t].size()));
+    grad_ += dT.Lx.dot(sol.segment(xoff[T], fs_[T].size()));
+    grad_ = std::abs(grad_);
+    stop_ = step_norm * step_norm;
+    kkt_residual_ = step_norm;
+    notifyIteration();
+    if (stop_ < th_stop && gap_norm_ <= th_gaps) {
+      finish(SolverStatus::converged, "Newton step below tolerance on a feasible trajectory");
+      return true;
+    }
+    if (iter_ >= max_iter) {
+      finish(SolverStatus::max_iterations, "reached max_iter = " + std::to_string(max_iter));
+      return false;
+    }
+    // full Newton step
+    for (std::size_t t = 0; t <= T; ++t) {
+      const auto& state = t < T ? models[t]->state() : problem_->terminal_model()->state();
+      VectorXd xnew(xs_[t].size());
+      state->integrate(xs_[t], sol.segment(xoff[t], fs_[t].size()), xnew);
+      xs_[t] = xnew;
+    }
+    for (std::size_t t = 0; t < T; ++t) us_[t] += sol.segment(uoff[t], us_[t].size());
+    step_ = 1.;
+    ++iter_;
+    is_feasible_ = false;
+  }
+}
+
+}  // namespace locomo
