@@ -32,8 +32,18 @@ target_link_libraries(locomo_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
 target_compile_definitions(locomo_core PUBLIC EIGEN_DONT_PARALLELIZE)
 target_compile_options(locomo_core PRIVATE -Wall -Wextra)
 
-nanobind_add_module(_core NB_STATIC bindings/module.cpp bindings/core.cpp)
-target_link_libraries(_core PRIVATE locomo_core)
+# Multibody: Pinocchio. Few TUs: each one that includes Pinocchio's algorithms takes ~30–80 s.
+find_package(pinocchio REQUIRED)
+add_library(locomo_multibody STATIC cpp/src/multibody_robot.cpp)
+target_link_libraries(locomo_multibody PUBLIC locomo_core pinocchio::pinocchio)
+target_compile_options(locomo_multibody PRIVATE -Wall -Wextra)
+
+nanobind_add_module(_core NB_STATIC bindings/module.cpp bindings/core.cpp bindings/multibody.cpp)
+target_link_libraries(_core PRIVATE locomo_core locomo_multibody)
+target_compile_definitions(_core PRIVATE LOCOMO_WITH_MULTIBODY)
+# libpinocchio lives in site-packages/cmeel.prefix/lib, next to the installed package.
+set_target_properties(_core PROPERTIES INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib;${CMEEL_PREFIX}/lib"
+                                       BUILD_WITH_INSTALL_RPATH OFF)
 install(TARGETS _core LIBRARY DESTINATION locomo)
 
 # Counts heap allocations (LD_PRELOAD) for the no-allocation tests.

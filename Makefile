@@ -16,7 +16,7 @@ $(STAMP): requirements.txt
 # Editable install: rebuilding after editing one C++ file recompiles only that translation unit
 # (scikit-build-core keeps build/ between runs). Same command: `make build`.
 build: $(STAMP)
-	$(PIP) install -q --no-build-isolation --no-deps -e . -Ccmake.define.CMAKE_BUILD_TYPE=Release
+	mkdir -p build && flock build/.lock $(PIP) install -q --no-build-isolation --no-deps -e . -Ccmake.define.CMAKE_BUILD_TYPE=Release
 
 demo: build
 	$(PY) -m locomo.demo

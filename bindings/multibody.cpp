@@ -1,0 +1,44 @@
+// Bindings of the multibody module: robots, state, actuation (dynamics and residuals are added here too).
+#include <nanobind/eigen/dense.h>
+#include <nanobind/nanobind.h>
+#include <nanobind/stl/shared_ptr.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+
+#include "locomo/multibody/state.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using namespace locomo;
+
+void bind_multibody(nb::module_& m) {
+  nb::class_<Robot>(m, "Robot")
+      .def_static("from_urdf", &Robot::fromURDF, "urdf"_a, "srdf"_a = "", "floating_base"_a = true, "name"_a = "")
+      .def_prop_ro("name", &Robot::name)
+      .def_prop_ro("nq", &Robot::nq)
+      .def_prop_ro("nv", &Robot::nv)
+      .def_prop_ro("floating_base", &Robot::floating_base)
+      .def_prop_ro("mass", &Robot::mass)
+      .def("frame_id", [](const Robot& r, const std::string& n) { return std::size_t(r.frame_id(n)); }, "name"_a)
+      .def("has_frame", &Robot::has_frame, "name"_a)
+      .def_prop_ro("frame_names", &Robot::frame_names)
+      .def("reference_configuration", &Robot::reference_configuration, "name"_a)
+      .def_prop_ro("reference_configuration_names", &Robot::reference_configuration_names)
+      .def("add_reference_configuration", &Robot::add_reference_configuration, "name"_a, "q"_a)
+      .def_prop_ro("lower_position_limit", &Robot::lower_position_limit)
+      .def_prop_ro("upper_position_limit", &Robot::upper_position_limit)
+      .def_prop_ro("velocity_limit", &Robot::velocity_limit)
+      .def_prop_ro("effort_limit", &Robot::effort_limit);
+  m.def("closest_names", &closest_names, "name"_a, "candidates"_a, "count"_a = 5);
+
+  nb::class_<StateMultibody, State>(m, "StateMultibody")
+      .def(nb::init<std::shared_ptr<Robot>>(), "robot"_a)
+      .def_prop_ro("robot", &StateMultibody::robot);
+  nb::class_<Actuation>(m, "Actuation")
+      .def(nb::init<std::shared_ptr<StateMultibody>, const MatRef&>(), "state"_a, "selection"_a)
+      .def_static("floating_base", &Actuation::floatingBase, "state"_a)
+      .def_static("full", &Actuation::full, "state"_a)
+      .def_prop_ro("nu", &Actuation::nu)
+      .def_prop_ro("selection", &Actuation::selection)
+      .def_prop_ro("state", &Actuation::state);
+}

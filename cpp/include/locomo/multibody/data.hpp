@@ -1,0 +1,40 @@
+// What a multibody node shares with its residuals (DataCollector): the Pinocchio data at x, the joint
+// torques τ(u), and (for contact dynamics) the contact forces with their derivatives.
+//
+// Contract filled by every multibody dynamics model:
+//   calc(x, u):     forwardKinematics(q, v[, a]) and updateFramePlacements (oMi, oMf, v, a), centerOfMass
+//                   (com[0], vcom[0]); tau = S u.
+//   calcDiff(x, u): additionally the joint Jacobians (data.J) and the kinematic derivatives of
+//                   computeForwardKinematicsDerivatives / computeRNEADerivatives (for frame velocity
+//                   derivatives), and Jcom (jacobianCenterOfMass).
+// A residual that needs more (e.g. centroidal momentum derivatives) computes it itself.
+#pragma once
+
+#include <vector>
+
+#include "locomo/core/residual.hpp"
+#include "locomo/multibody/state.hpp"
+
+namespace locomo {
+
+/// One active contact's force in its local frame (3 entries for a point contact, 6 = [f; τ] for a
+/// surface contact) and its derivatives w.r.t. x (tangent) and u.
+struct ContactForceData {
+  std::string name;
+  pinocchio::FrameIndex frame = 0;
+  int dimension = 3;
+  bool active = true;
+  VectorXd force;
+  MatrixXd dforce_dx, dforce_du;
+};
+
+struct DataCollectorMultibody : public DataCollector {
+  pinocchio::Data* pinocchio = nullptr;  // owned by the dynamics data
+  const VectorXd* tau = nullptr;         // joint torques τ = S u
+  const MatrixXd* dtau_du = nullptr;     // S
+  std::vector<ContactForceData>* contacts = nullptr;  // null without contacts
+  /// The contact named `name`; throws with the known names.
+  ContactForceData& contact(const std::string& name) const;
+};
+
+}  // namespace locomo

@@ -1,0 +1,44 @@
+// Multibody state x = (q, v): q on the configuration manifold (SE(3) × joints for a floating base),
+// v ∈ R^nv. ⊕/⊖ and their Jacobians come from Pinocchio's integrate/difference/dIntegrate/dDifference.
+#pragma once
+
+#include "locomo/core/state.hpp"
+#include "locomo/multibody/robot.hpp"
+
+namespace locomo {
+
+class StateMultibody : public State {
+ public:
+  explicit StateMultibody(std::shared_ptr<Robot> robot);
+  const std::shared_ptr<Robot>& robot() const { return robot_; }
+  const pinocchio::Model& model() const { return robot_->model(); }
+
+  VectorXd zero() const override;  // (neutral configuration, 0)
+  VectorXd rand() const override;  // random q within limits (base within ±1 m), v ~ U(−1, 1)
+  void integrate(const VecRef& x, const VecRef& dx, VecOut xout) const override;
+  void diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const override;
+  void Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const override;
+  void Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const override;
+
+ private:
+  std::shared_ptr<Robot> robot_;
+};
+
+/// Actuation τ = S u, S constant (nv × nu): a floating base leaves the 6 root coordinates unactuated,
+/// a fully actuated robot has S = I.
+class Actuation {
+ public:
+  Actuation(std::shared_ptr<StateMultibody> state, const MatRef& selection);
+  static std::shared_ptr<Actuation> floatingBase(std::shared_ptr<StateMultibody> state);
+  static std::shared_ptr<Actuation> full(std::shared_ptr<StateMultibody> state);
+  int nu() const { return int(S_.cols()); }
+  const MatrixXd& selection() const { return S_; }
+  const std::shared_ptr<StateMultibody>& state() const { return state_; }
+  void calc(VecOut tau, const VecRef& u) const { tau.noalias() = S_ * u; }
+
+ private:
+  std::shared_ptr<StateMultibody> state_;
+  MatrixXd S_;
+};
+
+}  // namespace locomo

@@ -1,0 +1,197 @@
+// Robot loading (URDF/SRDF parsers: the slowest headers to compile, kept in this one TU) and the
+// multibody state and actuation.
+#include <algorithm>
+#include <fstream>
+#include <pinocchio/algorithm/center-of-mass.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/parsers/srdf.hpp>
+#include <pinocchio/parsers/urdf.hpp>
+
+#include "locomo/multibody/robot.hpp"
+#include "locomo/multibody/state.hpp"
+
+namespace locomo {
+
+namespace {
+std::size_t edit_distance(const std::string& a, const std::string& b) {
+  std::vector<std::size_t> prev(b.size() + 1), cur(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) prev[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    cur[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j)
+      cur[j] = std::min({prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (a[i - 1] == b[j - 1] ? 0 : 1)});
+    std::swap(prev, cur);
+  }
+  return prev[b.size()];
+}
+bool file_exists(const std::string& path) { return std::ifstream(path).good(); }
+}  // namespace
+
+std::vector<std::string> closest_names(const std::string& name, const std::vector<std::string>& candidates,
+                                       std::size_t count) {
+  std::vector<std::pair<std::size_t, std::string>> scored;
+  for (const auto& c : candidates) {
+    // substring matches first, then by edit distance
+    const bool sub = c.find(name) != std::string::npos || name.find(c) != std::string::npos;
+    scored.emplace_back(edit_distance(name, c) - (sub ? std::min(edit_distance(name, c), name.size()) : 0), c);
+  }
+  std::sort(scored.begin(), scored.end());
+  std::vector<std::string> out;
+  for (std::size_t i = 0; i < std::min(count, scored.size()); ++i) out.push_back(scored[i].second);
+  return out;
+}
+
+std::string unknown_name_message(const std::string& kind, const std::string& name,
+                                 const std::vector<std::string>& candidates) {
+  std::string msg = "unknown " + kind + " '" + name + "'";
+  const auto close = closest_names(name, candidates);
+  if (!close.empty()) {
+    msg += "; closest: ";
+    for (std::size_t i = 0; i < close.size(); ++i) msg += (i ? ", " : "") + close[i];
+  }
+  return msg;
+}
+
+std::shared_ptr<Robot> Robot::fromURDF(const std::string& urdf, const std::string& srdf, bool floating_base,
+                                       const std::string& name) {
+  if (!file_exists(urdf)) throw std::invalid_argument("URDF file not found: '" + urdf + "'");
+  if (!srdf.empty() && !file_exists(srdf)) throw std::invalid_argument("SRDF file not found: '" + srdf + "'");
+  pinocchio::Model model;
+  try {
+    if (floating_base)
+      pinocchio::urdf::buildModel(urdf, pinocchio::JointModelFreeFlyer(), model);
+    else
+      pinocchio::urdf::buildModel(urdf, model);
+    if (!srdf.empty()) {
+      pinocchio::srdf::loadReferenceConfigurations(model, srdf, false);
+      try {
+        pinocchio::srdf::loadRotorParameters(model, srdf, false);
+      } catch (const std::exception&) {
+        // rotor parameters are optional
+      }
+    }
+  } catch (const std::exception& e) {
+    throw std::invalid_argument("cannot build a model from '" + urdf + "': " + e.what());
+  }
+  return std::make_shared<Robot>(std::move(model), name.empty() ? model.name : name);
+}
+
+Robot::Robot(pinocchio::Model model, std::string name) : model_(std::move(model)), name_(std::move(name)) {
+  floating_base_ = model_.njoints > 1 && model_.joints[1].shortname() == "JointModelFreeFlyer";
+  mass_ = pinocchio::computeTotalMass(model_);
+}
+
+pinocchio::FrameIndex Robot::frame_id(const std::string& frame_name) const {
+  if (!model_.existFrame(frame_name)) throw std::invalid_argument(unknown_name_message("frame", frame_name, frame_names()));
+  return model_.getFrameId(frame_name);
+}
+bool Robot::has_frame(const std::string& frame_name) const { return model_.existFrame(frame_name); }
+std::vector<std::string> Robot::frame_names() const {
+  std::vector<std::string> names;
+  for (const auto& f : model_.frames) names.push_back(f.name);
+  return names;
+}
+std::string Robot::frame_name(pinocchio::FrameIndex id) const {
+  if (id >= model_.frames.size()) throw std::invalid_argument("frame id " + std::to_string(id) + " out of range");
+  return model_.frames[id].name;
+}
+
+VectorXd Robot::reference_configuration(const std::string& config_name) const {
+  auto it = model_.referenceConfigurations.find(config_name);
+  if (it == model_.referenceConfigurations.end())
+    throw std::invalid_argument(unknown_name_message("reference configuration", config_name,
+                                                     reference_configuration_names()));
+  return it->second;
+}
+std::vector<std::string> Robot::reference_configuration_names() const {
+  std::vector<std::string> names;
+  for (const auto& kv : model_.referenceConfigurations) names.push_back(kv.first);
+  return names;
+}
+void Robot::add_reference_configuration(const std::string& config_name, const VecRef& q) {
+  check_vector("q", q, model_.nq);
+  model_.referenceConfigurations[config_name] = q;
+}
+
+// ---------------------------------------------------------------- StateMultibody
+StateMultibody::StateMultibody(std::shared_ptr<Robot> robot)
+    : State(robot ? robot->nq() : 0, robot ? robot->nv() : 0, robot ? 2 * robot->nv() : 0), robot_(std::move(robot)) {
+  if (!robot_) throw std::invalid_argument("StateMultibody: robot is null");
+}
+
+VectorXd StateMultibody::zero() const {
+  VectorXd x = VectorXd::Zero(nx_);
+  x.head(nq_) = pinocchio::neutral(model());
+  return x;
+}
+
+VectorXd StateMultibody::rand() const {
+  const auto& m = model();
+  VectorXd lb = m.lowerPositionLimit, ub = m.upperPositionLimit;
+  for (Eigen::Index i = 0; i < lb.size(); ++i) {  // unbounded coordinates (base, continuous joints)
+    if (!std::isfinite(lb[i]) || lb[i] < -1e10) lb[i] = -1.;
+    if (!std::isfinite(ub[i]) || ub[i] > 1e10) ub[i] = 1.;
+  }
+  VectorXd x(nx_);
+  x.head(nq_) = pinocchio::randomConfiguration(m, lb, ub);
+  x.tail(nv_) = VectorXd::Random(nv_);
+  return x;
+}
+
+void StateMultibody::integrate(const VecRef& x, const VecRef& dx, VecOut xout) const {
+  pinocchio::integrate(model(), x.head(nq_), dx.head(nv_), xout.head(nq_));
+  xout.tail(nv_) = x.tail(nv_) + dx.tail(nv_);
+}
+
+void StateMultibody::diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const {
+  pinocchio::difference(model(), x0.head(nq_), x1.head(nq_), dxout.head(nv_));
+  dxout.tail(nv_) = x1.tail(nv_) - x0.tail(nv_);
+}
+
+void StateMultibody::Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const {
+  J.setZero();
+  pinocchio::dIntegrate(model(), x.head(nq_), dx.head(nv_), J.topLeftCorner(nv_, nv_),
+                        wrt == Argument::first ? pinocchio::ARG0 : pinocchio::ARG1);
+  J.bottomRightCorner(nv_, nv_).diagonal().setOnes();
+}
+
+void StateMultibody::Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const {
+  J.setZero();
+  pinocchio::dDifference(model(), x0.head(nq_), x1.head(nq_), J.topLeftCorner(nv_, nv_),
+                         wrt == Argument::first ? pinocchio::ARG0 : pinocchio::ARG1);
+  J.bottomRightCorner(nv_, nv_).diagonal().setConstant(wrt == Argument::first ? -1. : 1.);
+}
+
+// ---------------------------------------------------------------- Actuation
+Actuation::Actuation(std::shared_ptr<StateMultibody> state, const MatRef& selection)
+    : state_(std::move(state)), S_(selection) {
+  if (!state_) throw std::invalid_argument("Actuation: state is null");
+  check_size("actuation selection rows", selection.rows(), state_->nv());
+}
+std::shared_ptr<Actuation> Actuation::floatingBase(std::shared_ptr<StateMultibody> state) {
+  if (!state || !state->robot()->floating_base())
+    throw std::invalid_argument("floating-base actuation needs a robot with a free-flyer root joint");
+  const int nv = state->nv();
+  MatrixXd S = MatrixXd::Zero(nv, nv - 6);
+  S.bottomRows(nv - 6).setIdentity();
+  return std::make_shared<Actuation>(state, S);
+}
+std::shared_ptr<Actuation> Actuation::full(std::shared_ptr<StateMultibody> state) {
+  if (!state) throw std::invalid_argument("Actuation: state is null");
+  return std::make_shared<Actuation>(state, MatrixXd::Identity(state->nv(), state->nv()));
+}
+
+}  // namespace locomo
+
+#include "locomo/multibody/data.hpp"
+namespace locomo {
+ContactForceData& DataCollectorMultibody::contact(const std::string& name) const {
+  std::vector<std::string> names;
+  if (contacts)
+    for (auto& c : *contacts) {
+      if (c.name == name) return c;
+      names.push_back(c.name);
+    }
+  throw std::invalid_argument(unknown_name_message("contact", name, names));
+}
+}  // namespace locomo
