@@ -34,11 +34,13 @@ target_compile_options(locomo_core PRIVATE -Wall -Wextra)
 
 # Multibody: Pinocchio. Few TUs: each one that includes Pinocchio's algorithms takes ~30–80 s.
 find_package(pinocchio REQUIRED)
-add_library(locomo_multibody STATIC cpp/src/multibody_robot.cpp)
+add_library(locomo_multibody STATIC cpp/src/multibody_robot.cpp cpp/src/multibody_dynamics.cpp
+                                     cpp/src/multibody_residuals.cpp)
 target_link_libraries(locomo_multibody PUBLIC locomo_core pinocchio::pinocchio)
 target_compile_options(locomo_multibody PRIVATE -Wall -Wextra)
 
-nanobind_add_module(_core NB_STATIC bindings/module.cpp bindings/core.cpp bindings/multibody.cpp)
+nanobind_add_module(_core NB_STATIC bindings/module.cpp bindings/core.cpp bindings/multibody.cpp
+                    bindings/multibody_dynamics.cpp bindings/multibody_residuals.cpp)
 target_link_libraries(_core PRIVATE locomo_core locomo_multibody)
 target_compile_definitions(_core PRIVATE LOCOMO_WITH_MULTIBODY)
 # libpinocchio lives in site-packages/cmeel.prefix/lib, next to the installed package.

@@ -1,0 +1,2 @@
+// Multibody dynamics (implementation).
+namespace locomo {}

@@ -1,0 +1,2 @@
+// Multibody residuals (implementation).
+namespace locomo {}
