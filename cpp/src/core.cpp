@@ -713,7 +713,8 @@ std::shared_ptr<ActionModelLQR> ActionModelLQR::random(int nx, int nu, unsigned 
       for (long j = 0; j < c; ++j) M(i, j) = n01(gen);
     return M;
   };
-  MatrixXd A = MatrixXd::Identity(nx, nx) + 0.1 * randn(nx, nx);
+  // spectral radius ≈ 0.8 + 0.1 (circular law): stable, so rollouts do not amplify round-off
+  MatrixXd A = 0.8 * MatrixXd::Identity(nx, nx) + (0.1 / std::sqrt(double(nx))) * randn(nx, nx);
   MatrixXd B = randn(nx, nu);
   MatrixXd L = randn(nx, nx), Lr = randn(nu, nu);
   MatrixXd Q = L * L.transpose() / nx + MatrixXd::Identity(nx, nx);
@@ -765,9 +766,9 @@ std::shared_ptr<DifferentialActionModelCartpole> DifferentialActionModelCartpole
   auto costs = std::make_shared<CostSum>(state, 1);
   VectorXd w(4);
   w << 1., 10., 0.1, 0.1;
-  costs->add("state", std::make_shared<ResidualState>(state, target, 1), terminal ? 1000. : 1.,
+  costs->add("state", std::make_shared<ResidualState>(state, target, 1), terminal ? 100. : 1.,
              std::make_shared<ActivationWeightedQuadratic>(w));
-  if (!terminal) costs->add("control", std::make_shared<ResidualControl>(state, VectorXd::Zero(1)), 1e-2);
+  if (!terminal) costs->add("control", std::make_shared<ResidualControl>(state, VectorXd::Zero(1)), 0.1);
   return std::make_shared<DifferentialActionModelCartpole>(costs);
 }
 

@@ -293,8 +293,11 @@ bool SolverDDP::backwardPass() {
         BoxQP& qp = qp_[std::size_t(t)];
         if (!qp.solve(Quu_[t], Qu_[t], du_lb_[t], du_ub_[t], k_[t])) return false;
         qp.feedback(Qux_[t], K_[t]);
-        for (int i = 0; i < nu; ++i)
-          if (qp.is_free(i)) stop_ += Qu_[t][i] * Qu_[t][i];
+        // stop: projected gradient at the current controls (bounds that Qu pushes against drop out)
+        for (int i = 0; i < nu; ++i) {
+          const bool pushed = (du_lb_[t][i] >= 0. && Qu_[t][i] > 0.) || (du_ub_[t][i] <= 0. && Qu_[t][i] < 0.);
+          if (!pushed) stop_ += Qu_[t][i] * Qu_[t][i];
+        }
         // general value update for any (K, k): Vx = Qx + Kᵀ Quu k + Kᵀ Qu + Quxᵀ k, Vxx = Qxx + Kᵀ Quu K + Kᵀ Qux + Quxᵀ K
         du_[t].noalias() = Quu_[t] * k_[t];
         du_[t] += Qu_[t];

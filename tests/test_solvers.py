@@ -1,0 +1,180 @@
+"""Solvers against each other and against the KKT reference."""
+import numpy as np
+import pytest
+
+import locomo
+
+RNG = np.random.default_rng(1)
+
+
+def lqr_problem(T=20, nx=6, nu=3, seed=0):
+    model = locomo.ActionModelLQR.random(nx, nu, seed=seed)
+    return locomo.ShootingProblem(np.ones(nx), [model] * T, model)
+
+
+def unicycle_problem(T=30):
+    model = locomo.ActionModelUnicycle()
+    return locomo.ShootingProblem(np.array([-1.0, -1.0, 1.0]), [model] * T, model)
+
+
+def cartpole_problem(T=100, dt=0.03, integrator=locomo.IntegratedActionModelEuler):
+    target = np.array([0.0, np.pi, 0.0, 0.0])
+    running = integrator(locomo.DifferentialActionModelCartpole.with_default_costs(target, False), dt)
+    terminal = integrator(locomo.DifferentialActionModelCartpole.with_default_costs(target, True), dt)
+    return locomo.ShootingProblem(np.zeros(4), [running] * T, terminal)
+
+
+def stack(vs):
+    return np.concatenate([np.ravel(v) for v in vs])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_lqr_ddp_fddp_kkt_agree_and_ddp_takes_one_iteration(seed):
+    problem = lqr_problem(seed=seed)
+    solutions = {}
+    for cls in (locomo.SolverDDP, locomo.SolverFDDP, locomo.SolverKKT, locomo.SolverBoxFDDP, locomo.SolverBoxDDP):
+        solver = cls(problem)
+        assert solver.solve(max_iter=5), (cls.__name__, solver.status_message)
+        assert solver.iter == 1, cls.__name__
+        solutions[cls.__name__] = solver
+    ref = solutions["SolverKKT"]
+    for name, s in solutions.items():
+        np.testing.assert_allclose(stack(s.xs), stack(ref.xs), atol=1e-9, err_msg=name)
+        np.testing.assert_allclose(stack(s.us), stack(ref.us), atol=1e-9, err_msg=name)
+        assert s.cost == pytest.approx(ref.cost, rel=1e-12, abs=1e-9)
+
+
+def test_ddp_value_function_matches_kkt_costates():
+    """At the LQR optimum the DDP cost-to-go gradient Vx equals the KKT multiplier of each node's dynamics."""
+    problem = lqr_problem()
+    ddp, kkt = locomo.SolverDDP(problem), locomo.SolverKKT(problem)
+    ddp.solve(max_iter=5)
+    kkt.solve(max_iter=5)
+    ddp.solve(list(ddp.xs), list(ddp.us), max_iter=0)  # backward pass at the optimum
+    for vx, lam in zip(ddp.Vx, kkt.lambdas):
+        np.testing.assert_allclose(vx, -lam, atol=1e-7)
+
+
+@pytest.mark.parametrize("make", [unicycle_problem, cartpole_problem], ids=["unicycle", "cartpole"])
+def test_nonlinear_problems_converge_from_zero_controls(make):
+    problem = make()
+    costs = {}
+    for cls in (locomo.SolverDDP, locomo.SolverFDDP, locomo.SolverKKT):
+        solver = cls(problem)
+        assert solver.solve(max_iter=400), (cls.__name__, solver.status, solver.status_message)
+        assert solver.status == "converged"
+        assert solver.gap_norm < 1e-9
+        costs[cls.__name__] = solver.cost
+    # FDDP and DDP find the same local optimum; the KKT (Newton) reference agrees on the unicycle
+    assert costs["SolverFDDP"] == pytest.approx(costs["SolverDDP"], rel=1e-8)
+    if make is unicycle_problem:
+        assert costs["SolverKKT"] == pytest.approx(costs["SolverDDP"], rel=1e-8)
+
+
+def test_cartpole_swings_up():
+    solver = locomo.SolverFDDP(cartpole_problem())
+    assert solver.solve(max_iter=400)
+    assert abs(solver.xs[-1][1] - np.pi) < 0.05
+    assert abs(solver.xs[-1][3]) < 0.2
+
+
+def test_rk4_cartpole_converges():
+    solver = locomo.SolverFDDP(cartpole_problem(integrator=locomo.IntegratedActionModelRK4))
+    assert solver.solve(max_iter=400), solver.status_message
+    assert abs(solver.xs[-1][1] - np.pi) < 0.05
+
+
+@pytest.mark.parametrize("make", [unicycle_problem, cartpole_problem], ids=["unicycle", "cartpole"])
+def test_fddp_from_infeasible_warm_start_closes_gaps(make):
+    problem = make()
+    reference = locomo.SolverFDDP(problem)
+    reference.solve(max_iter=400)
+    state = problem.running_models[0].state
+    xs = [problem.x0] + [state.rand() for _ in range(problem.T)]
+    solver = locomo.SolverFDDP(problem)
+    logger = locomo.CallbackLogger()
+    solver.set_callbacks([logger])
+    assert solver.solve(xs, [], max_iter=400), solver.status_message
+    assert logger.gaps[0] > 0.1  # it really started infeasible
+    assert solver.gap_norm < 1e-9
+    assert solver.is_feasible
+    # the final trajectory is a rollout of its controls
+    np.testing.assert_allclose(stack(problem.rollout(list(solver.us))), stack(solver.xs), atol=1e-8)
+    assert solver.cost == pytest.approx(reference.cost, rel=1e-6)
+
+
+def bounded_cartpole(bound):
+    problem = cartpole_problem()
+    for m in problem.running_models:
+        m.set_control_bounds(np.array([-bound]), np.array([bound]))
+    return problem
+
+
+@pytest.mark.parametrize("cls", [locomo.SolverBoxFDDP, locomo.SolverBoxDDP])
+def test_box_solvers_respect_bounds(cls):
+    problem = bounded_cartpole(2.0)
+    solver = cls(problem)
+    solver.solve(max_iter=400)
+    us = stack(solver.us)
+    assert np.all(us <= 2.0 + 1e-12) and np.all(us >= -2.0 - 1e-12)
+    assert np.max(np.abs(us)) == pytest.approx(2.0)  # the bound is active somewhere
+    unbounded = locomo.SolverFDDP(cartpole_problem())
+    unbounded.solve(max_iter=400)
+    assert np.max(np.abs(stack(unbounded.us))) > 2.5  # so the bound matters
+
+
+def test_box_solvers_with_inactive_bounds_equal_unbounded():
+    free = locomo.SolverFDDP(cartpole_problem())
+    free.solve(max_iter=400)
+    boxed = locomo.SolverBoxFDDP(bounded_cartpole(1e3))
+    boxed.solve(max_iter=400)
+    assert boxed.iter == free.iter
+    np.testing.assert_allclose(stack(boxed.us), stack(free.us), atol=1e-10)
+    assert boxed.cost == pytest.approx(free.cost, rel=1e-12)
+
+
+def test_box_qp_clamps_and_solves():
+    """One box-DDP step on a bounded LQR equals the bound-constrained QP solved by scipy."""
+    scipy_opt = pytest.importorskip("scipy.optimize")
+    model = locomo.ActionModelLQR.random(2, 2, seed=3)
+    model.set_control_bounds(np.array([-0.05, -0.05]), np.array([0.05, 0.05]))
+    problem = locomo.ShootingProblem(np.array([3.0, -2.0]), [model], model)
+    solver = locomo.SolverBoxDDP(problem)
+    solver.solve(max_iter=50)
+
+    def cost(u):
+        return problem.calc(problem.rollout([u]), [u])
+
+    ref = scipy_opt.minimize(cost, np.zeros(2), bounds=[(-0.05, 0.05)] * 2, method="L-BFGS-B", options={"ftol": 1e-15})
+    np.testing.assert_allclose(solver.us[0], ref.x, atol=1e-6)
+
+
+def test_threads_give_identical_results():
+    p1, p2 = cartpole_problem(), cartpole_problem()
+    p2.nthreads = 2
+    s1, s2 = locomo.SolverFDDP(p1), locomo.SolverFDDP(p2)
+    s1.solve(max_iter=50)
+    s2.solve(max_iter=50)
+    assert s1.iter == s2.iter
+    np.testing.assert_array_equal(stack(s1.xs), stack(s2.xs))
+
+
+def test_logger_and_verbose(capfd):
+    solver = locomo.SolverFDDP(unicycle_problem())
+    logger = locomo.CallbackLogger()
+    solver.set_callbacks([locomo.CallbackVerbose(), logger])
+    solver.solve(max_iter=100)
+    out = capfd.readouterr().out
+    assert "iter" in out and "|gaps|" in out
+    assert len(logger.costs) == solver.iter + 1
+    assert logger.costs[-1] == pytest.approx(solver.cost)
+    assert all(a >= b - 1e-12 for a, b in zip(logger.costs, logger.costs[1:]))  # feasible FDDP descends
+
+
+def test_change_x0_and_resolve():
+    problem = unicycle_problem()
+    solver = locomo.SolverFDDP(problem)
+    solver.solve(max_iter=100)
+    problem.x0 = np.array([1.0, 2.0, 0.0])
+    assert solver.solve(max_iter=100)
+    np.testing.assert_allclose(solver.xs[0], [1.0, 2.0, 0.0])
