@@ -457,6 +457,8 @@ IntegratedActionDataRK4::IntegratedActionDataRK4(const IntegratedActionModel& m)
   Jdx = MatrixXd::Zero(ndx, ndx);
   tmp_x = MatrixXd::Zero(ndx, ndx);
   tmp_u = MatrixXd::Zero(ndx, nu);
+  LxxYx = MatrixXd::Zero(ndx, ndx);
+  LxxYu = MatrixXd::Zero(ndx, nu);
 }
 
 IntegratedActionModelRK4::IntegratedActionModelRK4(std::shared_ptr<DifferentialActionModel> d, double dt)
@@ -531,11 +533,17 @@ void IntegratedActionModelRK4::calcDiff(ActionData& data, const VecRef& x, const
     // cost wᵢ ℓ(yᵢ(x, u), u), Gauss–Newton through dyᵢ
     const MatrixXd& Yx = d.dy_dx[i];
     const MatrixXd& Yu = d.dy_du[i];
+    d.LxxYx.noalias() = s.Lxx * Yx;
+    d.LxxYu = s.Lxu;
+    d.LxxYu.noalias() += s.Lxx * Yu;  // ℓxx Yu + ℓxu
     d.Lx.noalias() += w * Yx.transpose() * s.Lx;
-    d.Lu.noalias() += w * (s.Lu + Yu.transpose() * s.Lx);
-    d.Lxx.noalias() += w * Yx.transpose() * s.Lxx * Yx;
-    d.Lxu.noalias() += w * Yx.transpose() * (s.Lxx * Yu + s.Lxu);
-    d.Luu.noalias() += w * (s.Luu + Yu.transpose() * s.Lxx * Yu + Yu.transpose() * s.Lxu + s.Lxu.transpose() * Yu);
+    d.Lu += w * s.Lu;
+    d.Lu.noalias() += w * Yu.transpose() * s.Lx;
+    d.Lxx.noalias() += w * Yx.transpose() * d.LxxYx;
+    d.Lxu.noalias() += w * Yx.transpose() * d.LxxYu;
+    d.Luu += w * s.Luu;
+    d.Luu.noalias() += w * Yu.transpose() * d.LxxYu;
+    d.Luu.noalias() += w * s.Lxu.transpose() * Yu;
   }
   state_->Jintegrate(x, d.dx, d.Jx, Argument::first);
   state_->Jintegrate(x, d.dx, d.Jdx, Argument::second);
@@ -598,10 +606,18 @@ void ShootingProblem::check_trajectory(const std::vector<VectorXd>& xs, const st
   terminal_->state()->check_state("xs[" + std::to_string(T()) + "]", xs[T()]);
 }
 
+// One thread: a plain loop (an OpenMP region allocates its team even when it runs serially).
+#define LOCOMO_FOR_NODES(n, body)                                            \
+  if (nthreads_ == 1) {                                                      \
+    for (long i = 0; i < (n); ++i) body;                                     \
+  } else {                                                                   \
+    _Pragma("omp parallel for num_threads(nthreads_) schedule(static)")      \
+    for (long i = 0; i < (n); ++i) body;                                     \
+  }
+
 double ShootingProblem::calc(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) {
   const long n = long(T());
-#pragma omp parallel for num_threads(nthreads_) schedule(static) if (nthreads_ > 1)
-  for (long i = 0; i < n; ++i) running_[i]->calc(*running_data_[i], xs[i], us[i]);
+  LOCOMO_FOR_NODES(n, running_[i]->calc(*running_data_[i], xs[i], us[i]));
   terminal_->calc(*terminal_data_, xs.back());
   cost_ = terminal_data_->cost;
   for (long i = 0; i < n; ++i) cost_ += running_data_[i]->cost;
@@ -610,8 +626,7 @@ double ShootingProblem::calc(const std::vector<VectorXd>& xs, const std::vector<
 
 void ShootingProblem::calcDiff(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) {
   const long n = long(T());
-#pragma omp parallel for num_threads(nthreads_) schedule(static) if (nthreads_ > 1)
-  for (long i = 0; i < n; ++i) running_[i]->calcDiff(*running_data_[i], xs[i], us[i]);
+  LOCOMO_FOR_NODES(n, running_[i]->calcDiff(*running_data_[i], xs[i], us[i]));
   terminal_->calcDiff(*terminal_data_, xs.back());
 }
 
@@ -727,7 +742,12 @@ void ActionModelLQR::calc(ActionData& d, const VecRef& x, const VecRef& u) const
   d.xnext.noalias() = A_ * x;
   d.xnext.noalias() += B_ * u;
   d.xnext += f_;
-  d.cost = 0.5 * x.dot(Q_ * x) + 0.5 * u.dot(R_ * u) + x.dot(N_ * u) + q_.dot(x) + r_.dot(u);
+  // Lx, Lu serve as scratch (calcDiff overwrites them): no temporaries, no allocation
+  d.Lx.noalias() = Q_ * x;
+  d.Lu.noalias() = R_ * u;
+  d.cost = 0.5 * x.dot(d.Lx) + 0.5 * u.dot(d.Lu) + q_.dot(x) + r_.dot(u);
+  d.Lx.noalias() = N_ * u;
+  d.cost += x.dot(d.Lx);
 }
 void ActionModelLQR::calcDiff(ActionData& d, const VecRef& x, const VecRef& u) const {
   d.Fx = A_;
@@ -744,7 +764,8 @@ void ActionModelLQR::calcDiff(ActionData& d, const VecRef& x, const VecRef& u) c
 }
 void ActionModelLQR::calc(ActionData& d, const VecRef& x) const {
   d.xnext = x;
-  d.cost = 0.5 * x.dot(Q_ * x) + q_.dot(x);
+  d.Lx.noalias() = Q_ * x;  // scratch
+  d.cost = 0.5 * x.dot(d.Lx) + q_.dot(x);
 }
 void ActionModelLQR::calcDiff(ActionData& d, const VecRef& x) const {
   d.Fx.setIdentity();

@@ -51,6 +51,7 @@ void CallbackLogger::on_iteration(const Solver& s) {
 // ---------------------------------------------------------------- Solver
 Solver::Solver(std::shared_ptr<ShootingProblem> problem) : problem_(std::move(problem)) {
   if (!problem_) throw std::invalid_argument("problem is null");
+  status_message_.reserve(256);
   const auto& models = problem_->running_models();
   const std::size_t T = problem_->T();
   xs_.resize(T + 1);
@@ -74,7 +75,8 @@ void Solver::setWarmStart(const std::vector<VectorXd>& init_xs, const std::vecto
   if (!init_us.empty()) {
     check_size("init_us (number of controls)", long(init_us.size()), long(T));
     for (std::size_t t = 0; t < T; ++t) {
-      check_vector("init_us[" + std::to_string(t) + "]", init_us[t], problem_->running_models()[t]->nu());
+      const int nu = problem_->running_models()[t]->nu();
+      if (!is_valid_vector(init_us[t], nu)) check_vector("init_us[" + std::to_string(t) + "]", init_us[t], nu);
       us_[t] = init_us[t];
     }
   } else {
@@ -84,7 +86,7 @@ void Solver::setWarmStart(const std::vector<VectorXd>& init_xs, const std::vecto
     check_size("init_xs (number of states)", long(init_xs.size()), long(T + 1));
     for (std::size_t t = 0; t <= T; ++t) {
       const auto& state = t < T ? problem_->running_models()[t]->state() : problem_->terminal_model()->state();
-      state->check_state("init_xs[" + std::to_string(t) + "]", init_xs[t]);
+      if (!is_valid_vector(init_xs[t], state->nx())) state->check_state("init_xs[" + std::to_string(t) + "]", init_xs[t]);
       xs_[t] = init_xs[t];
     }
     is_feasible_ = false;
@@ -94,9 +96,9 @@ void Solver::setWarmStart(const std::vector<VectorXd>& init_xs, const std::vecto
   }
 }
 
-void Solver::finish(SolverStatus status, const std::string& message) {
+void Solver::finish(SolverStatus status, const char* message) {
   status_ = status;
-  status_message_ = message;
+  status_message_.assign(message);  // capacity reserved at construction: no allocation
 }
 void Solver::notifyStart() {
   for (auto& c : callbacks_) c->on_start(*this);
@@ -431,7 +433,7 @@ bool SolverDDP::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
       return true;
     }
     if (iter_ >= max_iter) {
-      finish(SolverStatus::max_iterations, "reached max_iter = " + std::to_string(max_iter));
+      finish(SolverStatus::max_iterations, "reached max_iter");
       return false;
     }
     bool accepted = false;
@@ -590,7 +592,7 @@ bool SolverKKT::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
       return true;
     }
     if (iter_ >= max_iter) {
-      finish(SolverStatus::max_iterations, "reached max_iter = " + std::to_string(max_iter));
+      finish(SolverStatus::max_iterations, "reached max_iter");
       return false;
     }
     // full Newton step

@@ -45,7 +45,7 @@ struct IntegratedActionDataRK4 : public ActionData {
   std::array<VectorXd, 4> y, k;                 // stage points and tangent velocities
   std::array<MatrixXd, 4> dy_dx, dy_du, dk_dx, dk_du;
   VectorXd dx, hk;
-  MatrixXd Jx, Jdx, tmp_x, tmp_u;
+  MatrixXd Jx, Jdx, tmp_x, tmp_u, LxxYx, LxxYu;  // scratch
 };
 
 class IntegratedActionModelRK4 : public IntegratedActionModel {

@@ -83,7 +83,7 @@ class Solver {
  protected:
   /// Copies and checks the warm start; fills us = 0 / xs = rollout when empty.
   void setWarmStart(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us);
-  void finish(SolverStatus status, const std::string& message);
+  void finish(SolverStatus status, const char* message);
   void notifyStart();
   void notifyIteration();
   double gapsInfNorm() const;

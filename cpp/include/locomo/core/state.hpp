@@ -28,7 +28,7 @@ class State {
   virtual void Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const = 0;
 
   /// Throws unless x has size nx and is finite.
-  void check_state(const std::string& name, const VecRef& x) const { check_vector(name, x, nx_); }
+  void check_state(std::string_view name, const VecRef& x) const { check_vector(name, x, nx_); }
 
  protected:
   int nq_, nv_, nx_, ndx_;

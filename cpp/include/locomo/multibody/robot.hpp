@@ -19,12 +19,28 @@ class Robot {
                                          bool floating_base = true, const std::string& name = "");
   Robot(pinocchio::Model model, std::string name);
 
+  /// The robot with `locked_joints` fixed at `reference_q` (Pinocchio's buildReducedModel): the locked
+  /// bodies' inertias are lumped into their parents, so the total mass is kept.
+  std::shared_ptr<Robot> reduced(const std::vector<std::string>& locked_joints, const VecRef& reference_q,
+                                 const std::string& name = "") const;
+  /// The robot without the joints `subtree_roots` and everything they support (their mass is dropped),
+  /// e.g. Talos without its torso joint = its legs. append_frame_inertias re-adds the inertia of the
+  /// fixed links (frames) to their joints, as example-robot-data's TalosLegsLoader does (it counts those
+  /// small links twice); set it to reproduce that model exactly.
+  std::shared_ptr<Robot> without_subtrees(const std::vector<std::string>& subtree_roots,
+                                          bool append_frame_inertias = false, const std::string& name = "") const;
+
   const pinocchio::Model& model() const { return model_; }
   const std::string& name() const { return name_; }
   int nq() const { return model_.nq; }
   int nv() const { return model_.nv; }
   bool floating_base() const { return floating_base_; }
   double mass() const { return mass_; }
+
+  /// Joint names (the universe excluded), in model order.
+  std::vector<std::string> joint_names() const;
+  /// Joint index by name; throws std::invalid_argument listing the closest joint names.
+  pinocchio::JointIndex joint_id(const std::string& joint_name) const;
 
   /// Frame id by name; throws std::invalid_argument listing the closest frame names.
   pinocchio::FrameIndex frame_id(const std::string& frame_name) const;
@@ -40,8 +56,10 @@ class Robot {
   /// Joint limits (position limits of the free-flyer are ±inf).
   const VectorXd& lower_position_limit() const { return model_.lowerPositionLimit; }
   const VectorXd& upper_position_limit() const { return model_.upperPositionLimit; }
-  const VectorXd& velocity_limit() const { return model_.velocityLimit; }
-  const VectorXd& effort_limit() const { return model_.effortLimit; }
+  const VectorXd& velocity_limit() const { return model_.upperVelocityLimit; }
+  const VectorXd& effort_limit() const { return model_.upperEffortLimit; }
+  /// Rotor inertia reflected at the joints (rotor inertia · gear ratio², from the SRDF rotor parameters).
+  const VectorXd& armature() const { return model_.armature; }
 
  private:
   pinocchio::Model model_;
