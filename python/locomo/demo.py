@@ -1,0 +1,7 @@
+"""`make demo`: the flagship solve through the command line."""
+import sys
+
+from .cli import main
+
+if __name__ == "__main__":
+    sys.exit(main(["solve", "cartpole", "--out", "results"]))
