@@ -1,2 +1,655 @@
-// Multibody dynamics (implementation).
-namespace locomo {}
+// Multibody dynamics: contacts, free and contact forward dynamics, impulse dynamics (one translation
+// unit: the Pinocchio algorithm headers are slow to compile).
+#include <limits>
+#include <pinocchio/algorithm/aba-derivatives.hpp>
+#include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/center-of-mass.hpp>
+#include <pinocchio/algorithm/cholesky.hpp>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/frames-derivatives.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/kinematics-derivatives.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/rnea-derivatives.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/spatial.hpp>
+
+#include "locomo/multibody/impulse.hpp"
+
+namespace locomo {
+
+namespace {
+
+void check_gains(const Eigen::Vector2d& gains) {
+  if (!gains.allFinite() || (gains.array() < 0.).any()) {
+    std::ostringstream msg;
+    msg << "contact gains [kp, kd] must be finite and ≥ 0, got [" << gains[0] << ", " << gains[1] << "]";
+    throw std::invalid_argument(msg.str());
+  }
+}
+
+void check_nonnegative(const std::string& name, double value) {
+  if (!std::isfinite(value) || value < 0.)
+    throw std::invalid_argument(name + " must be finite and ≥ 0, got " + std::to_string(value));
+}
+
+/// Contact forces, one entry per constraint of the set (inactive ones stay at zero).
+template <class Set>
+void init_constraint_data(const Set& set, int nv, int ndx, int nu, std::vector<FrameConstraintData>& datas,
+                          std::vector<ContactForceData>& forces) {
+  for (const auto& e : set.entries()) {
+    datas.push_back(e.model->createData());
+    ContactForceData f;
+    f.name = e.name;
+    f.frame = e.model->frame_id();
+    f.dimension = e.model->dimension();
+    f.active = e.active;
+    f.force = VectorXd::Zero(f.dimension);
+    f.dforce_dx = MatrixXd::Zero(f.dimension, ndx);
+    f.dforce_du = MatrixXd::Zero(f.dimension, nu);
+    forces.push_back(std::move(f));
+  }
+  (void)nv;
+}
+
+/// M = U D Uᵀ (Pinocchio's sparse Cholesky of data.M), then M⁻¹ Jcᵀ and the Cholesky factor of the
+/// Schur complement Jc M⁻¹ Jcᵀ + ρ I (in place, lower triangle). Returns false if it is not positive
+/// definite (rank-deficient Jc without damping).
+bool factorize_kkt(const pinocchio::Model& model, pinocchio::Data& pin, ConstraintKKTData& k, double damping) {
+  pinocchio::cholesky::decompose(model, pin);
+  const int nc = k.nc;
+  k.solved = true;
+  if (nc == 0) return true;
+  auto MinvJt = k.MinvJt.leftCols(nc);
+  MinvJt = k.Jc.topRows(nc).transpose();
+  pinocchio::cholesky::solve(model, pin, MinvJt);
+  Eigen::Ref<MatrixXd> S = k.schur.topLeftCorner(nc, nc);
+  S.noalias() = k.Jc.topRows(nc) * MinvJt;
+  S.diagonal().array() += damping;
+  const double scale = S.diagonal().cwiseAbs().maxCoeff();
+  Eigen::LLT<Eigen::Ref<MatrixXd>> llt(S);  // in place
+  if (llt.info() != Eigen::Success) return k.solved = false;
+  // a pivot ~ 0 relative to the diagonal means a (numerically) rank-deficient Jc
+  const double min_pivot = S.diagonal().minCoeff();
+  if (!(min_pivot * min_pivot > 1e-13 * scale)) return k.solved = false;
+  return true;
+}
+
+/// X ← (Jc M⁻¹ Jcᵀ + ρ I)⁻¹ X, with the factor of factorize_kkt.
+template <class Mat>
+void schur_solve_in_place(const ConstraintKKTData& k, Mat&& X) {
+  const int nc = k.nc;
+  const auto L = k.schur.topLeftCorner(nc, nc).triangularView<Eigen::Lower>();
+  L.solveInPlace(X);
+  L.adjoint().solveInPlace(X);
+}
+
+void set_constraints_nan(ConstraintKKTData& k, VecOut out) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  k.lambda.setConstant(nan);
+  out.setConstant(nan);
+}
+
+/// Splits the stacked λ (and derivatives) of the active constraints into the per-contact data.
+template <class Set>
+void scatter_forces(const Set& set, const ConstraintKKTData& k, std::vector<ContactForceData>& forces,
+                    bool derivatives, int ndx) {
+  int row = 0;
+  const auto& entries = set.entries();
+  for (std::size_t i = 0; i < entries.size(); ++i) {
+    ContactForceData& f = forces[i];
+    f.active = entries[i].active;
+    if (!f.active) {
+      f.force.setZero();
+      if (derivatives) {
+        f.dforce_dx.setZero();
+        f.dforce_du.setZero();
+      }
+      continue;
+    }
+    const int dim = f.dimension;
+    if (derivatives) {
+      f.dforce_dx = k.dlambda.block(row, 0, dim, ndx);
+      f.dforce_du = k.dlambda.block(row, ndx, dim, f.dforce_du.cols());
+    } else {
+      f.force = k.lambda.segment(row, dim);
+    }
+    row += dim;
+  }
+}
+
+/// fext[joint] = Σ jMf · λ over the active constraints (LOCAL joint frames).
+template <class Set>
+void joint_forces(const Set& set, ConstraintKKTData& k) {
+  for (auto& f : k.fext) f.setZero();
+  int row = 0;
+  for (const auto& e : set.entries()) {
+    if (!e.active) continue;
+    const int dim = e.model->dimension();
+    e.model->addJointForce(k.lambda.segment(row, dim), k.fext[e.model->joint_id()]);
+    row += dim;
+  }
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------- frame constraints
+FrameConstraintModel::FrameConstraintModel(std::shared_ptr<StateMultibody> state, const std::string& frame,
+                                           int dimension, int nu, const char* kind)
+    : state_(std::move(state)), dimension_(dimension), nu_(nu) {
+  if (!state_) throw std::invalid_argument(std::string(kind) + ": state is null");
+  if (nu < -1) throw std::invalid_argument(std::string(kind) + ": nu must be ≥ 0, got " + std::to_string(nu));
+  frame_id_ = state_->robot()->frame_id(frame);
+  frame_name_ = frame;
+  joint_id_ = state_->model().frames[frame_id_].parentJoint;
+  if (joint_id_ == 0)
+    throw std::invalid_argument(std::string(kind) + " frame '" + frame + "' is attached to the universe (fixed)");
+}
+
+void FrameConstraintModel::addJointForce(const VecRef& force, pinocchio::Force& joint_force) const {
+  const pinocchio::SE3& jMf = state_->model().frames[frame_id_].placement;
+  pinocchio::Force f = pinocchio::Force::Zero();
+  if (dimension_ == 3) {
+    f.linear() = force;
+  } else {
+    f = pinocchio::Force(force.head<6>());
+  }
+  joint_force += jMf.act(f);
+}
+
+ContactModel::ContactModel(std::shared_ptr<StateMultibody> state, const std::string& frame, int dimension,
+                           const Eigen::Vector2d& gains, int nu)
+    : FrameConstraintModel(std::move(state), frame, dimension, nu, "contact"), gains_(gains) {
+  check_gains(gains);
+}
+
+ContactModel3D::ContactModel3D(std::shared_ptr<StateMultibody> state, const std::string& frame,
+                               const Eigen::Vector3d& reference, const Eigen::Vector2d& gains, int nu)
+    : ContactModel(std::move(state), frame, 3, gains, nu), reference_(reference) {
+  check_finite("contact reference", reference);
+}
+
+void ContactModel3D::calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc, VecOut a0) const {
+  const auto& model = state_->model();
+  pinocchio::getFrameJacobian(model, pin, frame_id_, pinocchio::LOCAL, d.fJf);
+  Jc = d.fJf.topRows<3>();
+  d.v = pinocchio::getFrameVelocity(model, pin, frame_id_, pinocchio::LOCAL);
+  // classical acceleration at a = 0: J̇ v (linear part, LOCAL)
+  a0 = pinocchio::getFrameClassicalAcceleration(model, pin, frame_id_, pinocchio::LOCAL).linear();
+  const pinocchio::SE3& oMf = pin.oMf[frame_id_];
+  if (gains_[0] != 0.) {
+    d.dp_local.noalias() = oMf.rotation().transpose() * (oMf.translation() - reference_);
+    a0 += gains_[0] * d.dp_local;
+  }
+  if (gains_[1] != 0.) a0 += gains_[1] * d.v.linear();
+}
+
+void ContactModel3D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const {
+  const auto& model = state_->model();
+  const int nv = state_->nv();
+  pinocchio::getFrameAccelerationDerivatives(model, pin, frame_id_, pinocchio::LOCAL, d.v_dq, d.a_dq, d.a_dv,
+                                             d.a_da);
+  // classical acceleration a_lin + ω × v_lin:  d(ω × v) = ω × dv − v × dω
+  const Eigen::Matrix3d w_skew = pinocchio::skew(d.v.angular());
+  const Eigen::Matrix3d v_skew = pinocchio::skew(d.v.linear());
+  auto dq = da0_dx.leftCols(nv);
+  auto dv = da0_dx.rightCols(nv);
+  dq = d.a_dq.topRows<3>();
+  dq.noalias() += w_skew * d.v_dq.topRows<3>();
+  dq.noalias() -= v_skew * d.v_dq.bottomRows<3>();
+  dv = d.a_dv.topRows<3>();
+  dv.noalias() += w_skew * d.fJf.topRows<3>();
+  dv.noalias() -= v_skew * d.fJf.bottomRows<3>();
+  if (gains_[0] != 0.) {
+    // d(oRfᵀ (p − p_ref)) = Jlin dq + [oRfᵀ(p − p_ref)]× Jang dq
+    const Eigen::Matrix3d dp_skew = pinocchio::skew(d.dp_local);
+    dq.noalias() += gains_[0] * d.fJf.topRows<3>();
+    dq.noalias() += gains_[0] * dp_skew * d.fJf.bottomRows<3>();
+  }
+  if (gains_[1] != 0.) {
+    dq.noalias() += gains_[1] * d.v_dq.topRows<3>();
+    dv.noalias() += gains_[1] * d.fJf.topRows<3>();
+  }
+}
+
+pinocchio::SE3 placement_from_matrix(const Eigen::Matrix4d& M, const std::string& name) {
+  check_finite(name, M);
+  const Eigen::Matrix3d R = M.topLeftCorner<3, 3>();
+  const bool bottom_ok = (M.row(3) - Eigen::RowVector4d(0., 0., 0., 1.)).cwiseAbs().maxCoeff() < 1e-9;
+  const bool rotation_ok = (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-6 &&
+                           std::abs(R.determinant() - 1.) < 1e-6;
+  if (!bottom_ok || !rotation_ok)
+    throw std::invalid_argument(name + " must be a homogeneous placement [R p; 0 0 0 1] with R a rotation");
+  return pinocchio::SE3(R, M.topRightCorner<3, 1>());
+}
+
+ContactModel6D::ContactModel6D(std::shared_ptr<StateMultibody> state, const std::string& frame,
+                               const pinocchio::SE3& reference, const Eigen::Vector2d& gains, int nu)
+    : ContactModel(std::move(state), frame, 6, gains, nu), reference_(reference) {
+  check_finite("contact reference", reference.toHomogeneousMatrix());
+}
+
+void ContactModel6D::calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc, VecOut a0) const {
+  const auto& model = state_->model();
+  pinocchio::getFrameJacobian(model, pin, frame_id_, pinocchio::LOCAL, d.fJf);
+  Jc = d.fJf;
+  d.v = pinocchio::getFrameVelocity(model, pin, frame_id_, pinocchio::LOCAL);
+  a0 = pinocchio::getFrameAcceleration(model, pin, frame_id_, pinocchio::LOCAL).toVector();
+  if (gains_[0] != 0.) {
+    d.rMf = reference_.actInv(pin.oMf[frame_id_]);
+    a0 += gains_[0] * pinocchio::log6(d.rMf).toVector();
+  }
+  if (gains_[1] != 0.) a0 += gains_[1] * d.v.toVector();
+}
+
+void ContactModel6D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const {
+  const auto& model = state_->model();
+  const int nv = state_->nv();
+  pinocchio::getFrameAccelerationDerivatives(model, pin, frame_id_, pinocchio::LOCAL, d.v_dq, d.a_dq, d.a_dv,
+                                             d.a_da);
+  auto dq = da0_dx.leftCols(nv);
+  auto dv = da0_dx.rightCols(nv);
+  dq = d.a_dq;
+  dv = d.a_dv;
+  if (gains_[0] != 0.) {
+    // d log6(ref⁻¹ oMf) = Jlog6 · J dq (LOCAL perturbation of oMf)
+    pinocchio::Jlog6(d.rMf, d.Jlog);
+    dq.noalias() += gains_[0] * d.Jlog * d.fJf;
+  }
+  if (gains_[1] != 0.) {
+    dq.noalias() += gains_[1] * d.v_dq;
+    dv.noalias() += gains_[1] * d.fJf;
+  }
+}
+
+// ---------------------------------------------------------------- impulse constraints
+ImpulseModel::ImpulseModel(std::shared_ptr<StateMultibody> state, const std::string& frame, int dimension)
+    : FrameConstraintModel(std::move(state), frame, dimension, -1, "impulse") {}
+
+void ImpulseModel::calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc) const {
+  pinocchio::getFrameJacobian(state_->model(), pin, frame_id_, pinocchio::LOCAL, d.fJf);
+  Jc = d.fJf.topRows(dimension_);
+}
+
+void ImpulseModel::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut dvel_dq) const {
+  pinocchio::getFrameVelocityDerivatives(state_->model(), pin, frame_id_, pinocchio::LOCAL, d.v_dq, d.a_da);
+  dvel_dq = d.v_dq.topRows(dimension_);
+}
+
+// ---------------------------------------------------------------- free forward dynamics
+DifferentialActionDataFreeFwdDynamics::DifferentialActionDataFreeFwdDynamics(
+    const DifferentialActionModelFreeFwdDynamics& m)
+    : DifferentialActionData(m), pinocchio(m.multibody_state()->model()), tau(VectorXd::Zero(m.state()->nv())),
+      dtau_du(m.actuation()->selection()) {
+  pinocchio.Minv.setZero();
+  multibody.pinocchio = &pinocchio;
+  multibody.tau = &tau;
+  multibody.dtau_du = &dtau_du;
+}
+
+DifferentialActionModelFreeFwdDynamics::DifferentialActionModelFreeFwdDynamics(std::shared_ptr<StateMultibody> state,
+                                                                               std::shared_ptr<Actuation> actuation,
+                                                                               std::shared_ptr<CostSum> costs)
+    : DifferentialActionModel(state, actuation ? actuation->nu() : 0, std::move(costs)), mstate_(std::move(state)),
+      actuation_(std::move(actuation)) {
+  if (!actuation_) throw std::invalid_argument("free dynamics: actuation is null");
+  check_size("actuation nv", actuation_->state()->nv(), mstate_->nv());
+}
+
+std::shared_ptr<DifferentialActionData> DifferentialActionModelFreeFwdDynamics::createData() const {
+  auto d = std::make_shared<DifferentialActionDataFreeFwdDynamics>(*this);
+  attachCostData(*d);
+  return d;
+}
+
+DataCollector* DifferentialActionModelFreeFwdDynamics::shared(DifferentialActionData& data) const {
+  return &static_cast<DifferentialActionDataFreeFwdDynamics&>(data).multibody;
+}
+
+void DifferentialActionModelFreeFwdDynamics::calcDynamics(DifferentialActionData& data, const VecRef& x,
+                                                          const VecRef& u) const {
+  auto& d = static_cast<DifferentialActionDataFreeFwdDynamics&>(data);
+  const auto& model = mstate_->model();
+  const int nq = mstate_->nq(), nv = mstate_->nv();
+  const auto q = x.head(nq);
+  const auto v = x.tail(nv);
+  actuation_->calc(d.tau, u);
+  pinocchio::aba(model, d.pinocchio, q, v, d.tau);
+  d.xout = d.pinocchio.ddq;
+  // shared data for the residuals: kinematics at (q, v, a), frames, CoM
+  pinocchio::forwardKinematics(model, d.pinocchio, q, v, d.xout);
+  pinocchio::updateFramePlacements(model, d.pinocchio);
+  pinocchio::centerOfMass(model, d.pinocchio, pinocchio::ACCELERATION, false);
+}
+
+void DifferentialActionModelFreeFwdDynamics::calcDynamicsDiff(DifferentialActionData& data, const VecRef& x,
+                                                              const VecRef&) const {
+  auto& d = static_cast<DifferentialActionDataFreeFwdDynamics&>(data);
+  const auto& model = mstate_->model();
+  const int nq = mstate_->nq(), nv = mstate_->nv();
+  const auto q = x.head(nq);
+  const auto v = x.tail(nv);
+  // ∂a/∂q, ∂a/∂v and M⁻¹ (Carpentier & Mansard 2018); ∂a/∂u = M⁻¹ S
+  pinocchio::computeABADerivatives(model, d.pinocchio, q, v, d.tau, d.Fx.leftCols(nv), d.Fx.rightCols(nv),
+                                   d.pinocchio.Minv);
+  d.Fu.noalias() = d.pinocchio.Minv * d.dtau_du;
+  pinocchio::jacobianCenterOfMass(model, d.pinocchio, false);
+}
+
+// ---------------------------------------------------------------- contact forward dynamics
+ConstraintKKTData::ConstraintKKTData(int nv, int nc_total, int ncols)
+    : Jc(MatrixXd::Zero(nc_total, nv)), MinvJt(MatrixXd::Zero(nv, nc_total)),
+      schur(MatrixXd::Zero(nc_total, nc_total)), drift(VectorXd::Zero(nc_total)), lambda(VectorXd::Zero(nc_total)),
+      dconstraint_dx(MatrixXd::Zero(nc_total, 2 * nv)), rhs(MatrixXd::Zero(nv, ncols)),
+      dlambda(MatrixXd::Zero(nc_total, ncols)) {}
+
+DifferentialActionDataContactFwdDynamics::DifferentialActionDataContactFwdDynamics(
+    const DifferentialActionModelContactFwdDynamics& m)
+    : DifferentialActionData(m), pinocchio(m.multibody_state()->model()), tau(VectorXd::Zero(m.state()->nv())),
+      dtau_du(m.actuation()->selection()),
+      kkt(m.state()->nv(), m.contacts()->nc_total(), m.state()->ndx() + m.nu()),
+      zero_nv(VectorXd::Zero(m.state()->nv())) {
+  kkt.fext.assign(m.multibody_state()->model().njoints, pinocchio::Force::Zero());
+  init_constraint_data(*m.contacts(), m.state()->nv(), m.state()->ndx(), m.nu(), constraint_datas, contacts);
+  multibody.pinocchio = &pinocchio;
+  multibody.tau = &tau;
+  multibody.dtau_du = &dtau_du;
+  multibody.contacts = &contacts;
+}
+
+DifferentialActionModelContactFwdDynamics::DifferentialActionModelContactFwdDynamics(
+    std::shared_ptr<StateMultibody> state, std::shared_ptr<Actuation> actuation, std::shared_ptr<ContactSet> contacts,
+    std::shared_ptr<CostSum> costs, double damping)
+    : DifferentialActionModel(state, actuation ? actuation->nu() : 0, std::move(costs)), mstate_(std::move(state)),
+      actuation_(std::move(actuation)), contacts_(std::move(contacts)), damping_(damping) {
+  if (!actuation_) throw std::invalid_argument("contact dynamics: actuation is null");
+  if (!contacts_) throw std::invalid_argument("contact dynamics: contacts is null (use an empty ContactSet)");
+  check_size("actuation nv", actuation_->state()->nv(), mstate_->nv());
+  check_size("contact set nv", contacts_->state()->nv(), mstate_->nv());
+  if (contacts_->nu() >= 0) check_size("contact set nu", contacts_->nu(), nu_);
+  for (const auto& e : contacts_->entries())
+    if (e.model->nu() >= 0) check_size("contact '" + e.name + "' nu", e.model->nu(), nu_);
+  check_nonnegative("damping", damping);
+  contacts_->freeze();
+}
+
+std::shared_ptr<DifferentialActionData> DifferentialActionModelContactFwdDynamics::createData() const {
+  auto d = std::make_shared<DifferentialActionDataContactFwdDynamics>(*this);
+  attachCostData(*d);
+  return d;
+}
+
+DataCollector* DifferentialActionModelContactFwdDynamics::shared(DifferentialActionData& data) const {
+  return &static_cast<DifferentialActionDataContactFwdDynamics&>(data).multibody;
+}
+
+void DifferentialActionModelContactFwdDynamics::calcDynamics(DifferentialActionData& data, const VecRef& x,
+                                                             const VecRef& u) const {
+  auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
+  auto& pin = d.pinocchio;
+  auto& k = d.kkt;
+  const auto& model = mstate_->model();
+  const int nq = mstate_->nq(), nv = mstate_->nv();
+  const auto q = x.head(nq);
+  const auto v = x.tail(nv);
+  actuation_->calc(d.tau, u);
+
+  // b(q, v), M(q) and the joint Jacobians, then the kinematics at (q, v, a = 0) for the drifts J̇c v
+  pinocchio::nonLinearEffects(model, pin, q, v);
+  pinocchio::crba(model, pin, q, pinocchio::Convention::WORLD);
+  pinocchio::forwardKinematics(model, pin, q, v, d.zero_nv);
+  pinocchio::updateFramePlacements(model, pin);
+  int row = 0;
+  const auto& entries = contacts_->entries();
+  for (std::size_t i = 0; i < entries.size(); ++i) {
+    if (!entries[i].active) continue;
+    const int dim = entries[i].model->dimension();
+    entries[i].model->calc(d.constraint_datas[i], pin, k.Jc.middleRows(row, dim), k.drift.segment(row, dim));
+    row += dim;
+  }
+  k.nc = row;
+
+  // eq. 3.15 through the Schur complement: a_free = M⁻¹(τ − b),
+  // λ = −(Jc M⁻¹ Jcᵀ + ρ I)⁻¹ (a0 + Jc a_free), a = a_free + M⁻¹ Jcᵀ λ
+  if (!factorize_kkt(model, pin, k, damping_)) {
+    set_constraints_nan(k, d.xout);
+  } else {
+    d.xout = d.tau - pin.nle;
+    pinocchio::cholesky::solve(model, pin, d.xout);
+    if (k.nc > 0) {
+      auto lambda = k.lambda.head(k.nc);
+      lambda = -k.drift.head(k.nc);
+      lambda.noalias() -= k.Jc.topRows(k.nc) * d.xout;
+      schur_solve_in_place(k, lambda);
+      d.xout.noalias() += k.MinvJt.leftCols(k.nc) * lambda;
+    }
+  }
+  scatter_forces(*contacts_, k, d.contacts, false, mstate_->ndx());
+
+  // shared data for the residuals: kinematics at (q, v, a), frames, CoM
+  pinocchio::forwardKinematics(model, pin, q, v, d.xout);
+  pinocchio::centerOfMass(model, pin, pinocchio::ACCELERATION, false);
+}
+
+void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialActionData& data, const VecRef& x,
+                                                                 const VecRef&) const {
+  auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
+  auto& pin = d.pinocchio;
+  auto& k = d.kkt;
+  const auto& model = mstate_->model();
+  const int nq = mstate_->nq(), nv = mstate_->nv(), ndx = mstate_->ndx();
+  const int nc = k.nc;
+  const auto q = x.head(nq);
+  const auto v = x.tail(nv);
+
+  // ∂/∂x of RNEA(q, v, a, fext = λ) = M a + b − Jcᵀ λ at fixed a, λ (Carpentier & Mansard 2018)
+  joint_forces(*contacts_, k);
+  pinocchio::computeRNEADerivatives(model, pin, q, v, d.xout, k.fext);
+  int row = 0;
+  const auto& entries = contacts_->entries();
+  for (std::size_t i = 0; i < entries.size(); ++i) {
+    if (!entries[i].active) continue;
+    const int dim = entries[i].model->dimension();
+    entries[i].model->calcDiff(d.constraint_datas[i], pin, k.dconstraint_dx.middleRows(row, dim));
+    row += dim;
+  }
+
+  if (!k.solved) {
+    d.Fx.setConstant(std::numeric_limits<double>::quiet_NaN());
+    d.Fu.setConstant(std::numeric_limits<double>::quiet_NaN());
+    k.dlambda.setConstant(std::numeric_limits<double>::quiet_NaN());
+  } else {
+    // eq. 3.16: [M −Jcᵀ; Jc ρI] [∂a; ∂λ] = [S ∂u − ∂RNEA/∂x; −∂(Jc a + a0)/∂x]
+    //   Y = M⁻¹ [−∂RNEA/∂q, −∂RNEA/∂v, S],  ∂λ = −(Jc M⁻¹ Jcᵀ + ρ I)⁻¹ ([∂(Jc a + a0)/∂x, 0] + Jc Y),
+    //   ∂a = Y + M⁻¹ Jcᵀ ∂λ
+    k.rhs.leftCols(nv) = -pin.dtau_dq;
+    k.rhs.middleCols(nv, nv) = -pin.dtau_dv;
+    k.rhs.rightCols(nu_) = d.dtau_du;
+    pinocchio::cholesky::solve(model, pin, k.rhs);
+    d.Fx = k.rhs.leftCols(ndx);
+    d.Fu = k.rhs.rightCols(nu_);
+    if (nc > 0) {
+      auto dl = k.dlambda.topRows(nc);
+      dl.leftCols(ndx) = -k.dconstraint_dx.topRows(nc);
+      dl.rightCols(nu_).setZero();
+      dl.noalias() -= k.Jc.topRows(nc) * k.rhs;
+      schur_solve_in_place(k, dl);
+      d.Fx.noalias() += k.MinvJt.leftCols(nc) * dl.leftCols(ndx);
+      d.Fu.noalias() += k.MinvJt.leftCols(nc) * dl.rightCols(nu_);
+    }
+  }
+  scatter_forces(*contacts_, k, d.contacts, true, ndx);
+  pinocchio::jacobianCenterOfMass(model, pin, false);
+}
+
+// ---------------------------------------------------------------- impulse dynamics
+ActionDataImpulseFwdDynamics::ActionDataImpulseFwdDynamics(const ActionModelImpulseFwdDynamics& m)
+    : ActionData(m), pinocchio(m.multibody_state()->model()),
+      kkt(m.state()->nv(), m.impulses()->nc_total(), m.state()->ndx()), zero_nv(VectorXd::Zero(m.state()->nv())),
+      dv(VectorXd::Zero(m.state()->nv())), w(VectorXd::Zero(m.state()->nv())), tau(VectorXd::Zero(m.state()->nv())),
+      dtau_du(MatrixXd::Zero(m.state()->nv(), 0)) {
+  kkt.fext.assign(m.multibody_state()->model().njoints, pinocchio::Force::Zero());
+  init_constraint_data(*m.impulses(), m.state()->nv(), m.state()->ndx(), 0, constraint_datas, contacts);
+  multibody.pinocchio = &pinocchio;
+  multibody.tau = &tau;
+  multibody.dtau_du = &dtau_du;
+  multibody.contacts = &contacts;
+  if (m.costs()) costs = m.costs()->createData(&multibody);
+}
+
+ActionModelImpulseFwdDynamics::ActionModelImpulseFwdDynamics(std::shared_ptr<StateMultibody> state,
+                                                             std::shared_ptr<ImpulseSet> impulses,
+                                                             std::shared_ptr<CostSum> costs, double restitution,
+                                                             double damping)
+    : ActionModel(state, 0), mstate_(std::move(state)), impulses_(std::move(impulses)), costs_(std::move(costs)),
+      restitution_(restitution), damping_(damping), u_none_(VectorXd::Zero(0)) {
+  if (!mstate_) throw std::invalid_argument("impulse dynamics: state is null");
+  if (!impulses_) throw std::invalid_argument("impulse dynamics: impulses is null (use an empty ImpulseSet)");
+  check_size("impulse set nv", impulses_->state()->nv(), mstate_->nv());
+  if (costs_) {
+    check_size("costs ndx", costs_->state()->ndx(), mstate_->ndx());
+    check_size("costs nu (impulse nodes have no control)", costs_->nu(), 0);
+  }
+  check_nonnegative("damping", damping);
+  if (!std::isfinite(restitution) || restitution < 0. || restitution > 1.)
+    throw std::invalid_argument("restitution must be in [0, 1], got " + std::to_string(restitution));
+  model_no_gravity_ = mstate_->model();
+  model_no_gravity_.gravity.setZero();
+  impulses_->freeze();
+}
+
+std::shared_ptr<ActionData> ActionModelImpulseFwdDynamics::createData() const {
+  return std::make_shared<ActionDataImpulseFwdDynamics>(*this);
+}
+
+void ActionModelImpulseFwdDynamics::quasiStatic(ActionData&, VecOut, const VecRef& x, int, double) const {
+  state_->check_state("x", x);
+}
+
+void ActionModelImpulseFwdDynamics::calcImpulse(ActionDataImpulseFwdDynamics& d, const VecRef& x) const {
+  auto& pin = d.pinocchio;
+  auto& k = d.kkt;
+  const auto& model = mstate_->model();
+  const int nq = mstate_->nq(), nv = mstate_->nv();
+  const auto q = x.head(nq);
+  const auto v = x.tail(nv);
+
+  pinocchio::crba(model, pin, q, pinocchio::Convention::WORLD);
+  pinocchio::forwardKinematics(model, pin, q, v, d.zero_nv);
+  pinocchio::updateFramePlacements(model, pin);
+  pinocchio::centerOfMass(model, pin, pinocchio::ACCELERATION, false);
+  int row = 0;
+  const auto& entries = impulses_->entries();
+  for (std::size_t i = 0; i < entries.size(); ++i) {
+    if (!entries[i].active) continue;
+    const int dim = entries[i].model->dimension();
+    entries[i].model->calc(d.constraint_datas[i], pin, k.Jc.middleRows(row, dim));
+    row += dim;
+  }
+  k.nc = row;
+
+  // Λ = −(1 + e)(Jc M⁻¹ Jcᵀ + ρ I)⁻¹ Jc v⁻,  v⁺ = v⁻ + M⁻¹ Jcᵀ Λ
+  d.xnext.head(nq) = q;
+  auto vnext = d.xnext.tail(nv);
+  if (!factorize_kkt(model, pin, k, damping_)) {
+    set_constraints_nan(k, vnext);
+  } else {
+    vnext = v;
+    if (k.nc > 0) {
+      auto lambda = k.lambda.head(k.nc);
+      lambda.noalias() = -(1. + restitution_) * (k.Jc.topRows(k.nc) * v);
+      schur_solve_in_place(k, lambda);
+      vnext.noalias() += k.MinvJt.leftCols(k.nc) * lambda;
+    }
+  }
+  scatter_forces(*impulses_, k, d.contacts, false, mstate_->ndx());
+}
+
+void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics& d, const VecRef& x) const {
+  auto& pin = d.pinocchio;
+  auto& k = d.kkt;
+  const auto& model = mstate_->model();
+  const int nq = mstate_->nq(), nv = mstate_->nv();
+  const int nc = k.nc;
+  const auto q = x.head(nq);
+  const auto v = x.tail(nv);
+  const auto vnext = d.xnext.tail(nv);
+  const double e = restitution_;
+
+  // ∂(Jc(q) w)/∂q with w = v⁺ + e v⁻ (velocity constraint at fixed v⁺, v⁻)
+  d.w = vnext + e * v;
+  pinocchio::computeForwardKinematicsDerivatives(model, pin, q, d.w, d.zero_nv);
+  int row = 0;
+  const auto& entries = impulses_->entries();
+  for (std::size_t i = 0; i < entries.size(); ++i) {
+    if (!entries[i].active) continue;
+    const int dim = entries[i].model->dimension();
+    entries[i].model->calcDiff(d.constraint_datas[i], pin, k.dconstraint_dx.block(row, 0, dim, nv));
+    row += dim;
+  }
+  // ∂(M(q) Δv − Jcᵀ Λ)/∂q = ∂RNEA(q, 0, Δv, Λ)/∂q without gravity
+  d.dv = vnext - v;
+  joint_forces(*impulses_, k);
+  pinocchio::computeRNEADerivatives(model_no_gravity_, pin, q, d.zero_nv, d.dv, k.fext);
+
+  d.Fx.setZero();
+  d.Fx.topLeftCorner(nv, nv).setIdentity();
+  if (!k.solved) {
+    d.Fx.bottomRows(nv).setConstant(std::numeric_limits<double>::quiet_NaN());
+    k.dlambda.setConstant(std::numeric_limits<double>::quiet_NaN());
+  } else {
+    // q: Y = −M⁻¹ ∂RNEA/∂q, ∂Λ = −S⁻¹(∂(Jc w)/∂q + Jc Y), ∂v⁺ = Y + M⁻¹Jcᵀ ∂Λ
+    // v⁻: ∂Λ = −(1 + e) S⁻¹ Jc, ∂v⁺ = I + M⁻¹Jcᵀ ∂Λ
+    auto Y = k.rhs.leftCols(nv);
+    Y = -pin.dtau_dq;
+    pinocchio::cholesky::solve(model, pin, Y);
+    auto dvnext_dq = d.Fx.bottomLeftCorner(nv, nv);
+    auto dvnext_dv = d.Fx.bottomRightCorner(nv, nv);
+    dvnext_dq = Y;
+    dvnext_dv.setIdentity();
+    if (nc > 0) {
+      auto dl = k.dlambda.topRows(nc);
+      dl.leftCols(nv) = -k.dconstraint_dx.block(0, 0, nc, nv);
+      dl.leftCols(nv).noalias() -= k.Jc.topRows(nc) * Y;
+      dl.rightCols(nv) = -(1. + e) * k.Jc.topRows(nc);
+      schur_solve_in_place(k, dl);
+      dvnext_dq.noalias() += k.MinvJt.leftCols(nc) * dl.leftCols(nv);
+      dvnext_dv.noalias() += k.MinvJt.leftCols(nc) * dl.rightCols(nv);
+    }
+  }
+  scatter_forces(*impulses_, k, d.contacts, true, mstate_->ndx());
+  // shared data for the residuals: kinematics and their derivatives at the node state (q, v⁻, 0)
+  pinocchio::computeForwardKinematicsDerivatives(model, pin, q, v, d.zero_nv);
+  pinocchio::jacobianCenterOfMass(model, pin, false);
+}
+
+void ActionModelImpulseFwdDynamics::calc(ActionData& data, const VecRef& x, const VecRef&) const {
+  calc(data, x);
+}
+
+void ActionModelImpulseFwdDynamics::calcDiff(ActionData& data, const VecRef& x, const VecRef&) const {
+  calcDiff(data, x);
+}
+
+void ActionModelImpulseFwdDynamics::calc(ActionData& data, const VecRef& x) const {
+  auto& d = static_cast<ActionDataImpulseFwdDynamics&>(data);
+  calcImpulse(d, x);
+  d.cost = 0.;
+  if (costs_) {
+    costs_->calc(*d.costs, x, u_none_);
+    d.cost = d.costs->cost;
+  }
+}
+
+void ActionModelImpulseFwdDynamics::calcDiff(ActionData& data, const VecRef& x) const {
+  auto& d = static_cast<ActionDataImpulseFwdDynamics&>(data);
+  calcImpulseDiff(d, x);
+  if (costs_) {
+    costs_->calcDiff(*d.costs, x, u_none_);
+    d.Lx = d.costs->Lx;
+    d.Lxx = d.costs->Lxx;
+  }
+}
+
+}  // namespace locomo

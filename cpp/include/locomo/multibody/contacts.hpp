@@ -1,0 +1,216 @@
+// Rigid contacts as acceleration constraints with Baumgarte stabilization (thesis eq. 3.15):
+//   a_c = Jc a + J̇c v + kp·error + kd·velocity = 0,
+// written in the contact frame (LOCAL). A point contact (3D) constrains the frame origin's classical
+// linear acceleration, error = oRfᵀ (p − p_ref); a surface contact (6D) the frame's spatial
+// acceleration, error = log6(ref⁻¹ · oMf).
+// Contacts are grouped by name in a ContactSet; each can be switched on/off (set_active).
+#pragma once
+
+#include <Eigen/Core>
+#include <pinocchio/multibody/data.hpp>
+#include <pinocchio/multibody/model.hpp>
+#include <vector>
+
+#include "locomo/multibody/state.hpp"
+
+namespace locomo {
+
+/// Buffers of one contact or impulse (frame Jacobian, kinematic derivatives).
+struct FrameConstraintData {
+  explicit FrameConstraintData(int nv)
+      : fJf(pinocchio::Data::Matrix6x::Zero(6, nv)), v_dq(fJf), a_dq(fJf), a_dv(fJf), a_da(fJf),
+        Jlog(Eigen::Matrix<double, 6, 6>::Zero()), dp_local(Eigen::Vector3d::Zero()) {}
+  pinocchio::Data::Matrix6x fJf;                   // frame Jacobian (LOCAL)
+  pinocchio::Data::Matrix6x v_dq, a_dq, a_dv, a_da;  // frame velocity / acceleration derivatives
+  pinocchio::Motion v = pinocchio::Motion::Zero();   // frame velocity (LOCAL)
+  pinocchio::SE3 rMf = pinocchio::SE3::Identity();   // 6D: reference⁻¹ · oMf
+  Eigen::Matrix<double, 6, 6> Jlog;                  // 6D: Jlog6(rMf)
+  Eigen::Vector3d dp_local;                          // 3D: oRfᵀ (p − p_ref)
+};
+
+/// Base of the frame constraints (contacts and impulses): a frame of the robot and a dimension.
+class FrameConstraintModel {
+ public:
+  virtual ~FrameConstraintModel() = default;
+  const std::shared_ptr<StateMultibody>& state() const { return state_; }
+  int dimension() const { return dimension_; }
+  pinocchio::FrameIndex frame_id() const { return frame_id_; }
+  pinocchio::JointIndex joint_id() const { return joint_id_; }
+  const std::string& frame_name() const { return frame_name_; }
+  int nu() const { return nu_; }
+  FrameConstraintData createData() const { return FrameConstraintData(state_->nv()); }
+  /// Adds the spatial force of λ (local frame, dimension entries) to its parent joint's external force.
+  void addJointForce(const VecRef& force, pinocchio::Force& joint_force) const;
+
+ protected:
+  FrameConstraintModel(std::shared_ptr<StateMultibody> state, const std::string& frame, int dimension, int nu,
+                       const char* kind);
+  std::shared_ptr<StateMultibody> state_;
+  int dimension_;
+  pinocchio::FrameIndex frame_id_;
+  pinocchio::JointIndex joint_id_;
+  std::string frame_name_;
+  int nu_;
+};
+
+/// A contact constraint at the acceleration level; gains = [kp, kd] (Baumgarte, ≥ 0).
+class ContactModel : public FrameConstraintModel {
+ public:
+  const Eigen::Vector2d& gains() const { return gains_; }
+  /// Jc (dimension × nv) and a0 = J̇c v + kp·error + kd·velocity. Needs forwardKinematics(q, v, 0),
+  /// updateFramePlacements and the joint Jacobians in `pin`.
+  virtual void calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc, VecOut a0) const = 0;
+  /// ∂(Jc a + a0)/∂x (dimension × ndx) at the actual acceleration a. Needs the kinematics of
+  /// computeRNEADerivatives(q, v, a) (or computeForwardKinematicsDerivatives) in `pin`.
+  virtual void calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const = 0;
+
+ protected:
+  ContactModel(std::shared_ptr<StateMultibody> state, const std::string& frame, int dimension,
+               const Eigen::Vector2d& gains, int nu);
+  Eigen::Vector2d gains_;
+};
+
+/// Point contact: the frame origin's linear acceleration (classical, LOCAL) vanishes;
+/// error = oRfᵀ (p − reference) with the reference position in the world frame.
+class ContactModel3D : public ContactModel {
+ public:
+  ContactModel3D(std::shared_ptr<StateMultibody> state, const std::string& frame,
+                 const Eigen::Vector3d& reference = Eigen::Vector3d::Zero(),
+                 const Eigen::Vector2d& gains = Eigen::Vector2d::Zero(), int nu = -1);
+  const Eigen::Vector3d& reference() const { return reference_; }
+  void calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc, VecOut a0) const override;
+  void calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const override;
+
+ private:
+  Eigen::Vector3d reference_;
+};
+
+/// Surface contact: the frame's spatial acceleration (LOCAL) vanishes; error = log6(reference⁻¹ · oMf).
+class ContactModel6D : public ContactModel {
+ public:
+  ContactModel6D(std::shared_ptr<StateMultibody> state, const std::string& frame,
+                 const pinocchio::SE3& reference = pinocchio::SE3::Identity(),
+                 const Eigen::Vector2d& gains = Eigen::Vector2d::Zero(), int nu = -1);
+  const pinocchio::SE3& reference() const { return reference_; }
+  void calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc, VecOut a0) const override;
+  void calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const override;
+
+ private:
+  pinocchio::SE3 reference_;
+};
+
+/// Homogeneous 4×4 matrix → SE3; throws unless the rotation is orthonormal and the last row is [0 0 0 1].
+pinocchio::SE3 placement_from_matrix(const Eigen::Matrix4d& M, const std::string& name);
+
+/// Named, ordered set of frame constraints, each active or not. Names are unique. Contacts can be
+/// added/removed until a dynamics model is built on the set (it is then frozen: the model's data are
+/// sized for every contact); set_active works at any time and takes effect at the next calc.
+template <class Item>
+class NamedConstraintSet {
+ public:
+  struct Entry {
+    std::string name;
+    std::shared_ptr<Item> model;
+    bool active;
+  };
+
+  NamedConstraintSet(std::shared_ptr<StateMultibody> state, int nu, std::string kind)
+      : state_(std::move(state)), nu_(nu), kind_(std::move(kind)) {
+    if (!state_) throw std::invalid_argument(kind_ + " set: state is null");
+    if (nu_ < -1) throw std::invalid_argument(kind_ + " set: nu must be ≥ 0, got " + std::to_string(nu_));
+  }
+
+  void add(const std::string& name, std::shared_ptr<Item> model, bool active = true) {
+    check_not_frozen("add");
+    if (name.empty()) throw std::invalid_argument(kind_ + " name is empty");
+    if (!model) throw std::invalid_argument(kind_ + " '" + name + "' is null");
+    if (has(name))
+      throw std::invalid_argument("duplicate " + kind_ + " name '" + name + "'; " + kind_ + "s: " + joined_names());
+    const auto& a = model->state()->model();
+    const auto& b = state_->model();
+    if (a.nq != b.nq || a.nv != b.nv || a.nframes != b.nframes)
+      throw std::invalid_argument(kind_ + " '" + name + "' belongs to another robot (nq " + std::to_string(a.nq) +
+                                  ", nv " + std::to_string(a.nv) + "; expected nq " + std::to_string(b.nq) +
+                                  ", nv " + std::to_string(b.nv) + ")");
+    if (nu_ >= 0 && model->nu() >= 0 && model->nu() != nu_)
+      throw std::invalid_argument(kind_ + " '" + name + "' has nu " + std::to_string(model->nu()) + ", expected " +
+                                  std::to_string(nu_));
+    entries_.push_back({name, std::move(model), active});
+  }
+  void remove(const std::string& name) {
+    check_not_frozen("remove");
+    entries_.erase(entries_.begin() + long(index(name)));
+  }
+  void set_active(const std::string& name, bool active) { entries_[index(name)].active = active; }
+  bool is_active(const std::string& name) const { return entries_[index(name)].active; }
+  bool has(const std::string& name) const {
+    for (const auto& e : entries_)
+      if (e.name == name) return true;
+    return false;
+  }
+  const std::shared_ptr<Item>& get(const std::string& name) const { return entries_[index(name)].model; }
+  std::vector<std::string> names() const {
+    std::vector<std::string> out;
+    for (const auto& e : entries_) out.push_back(e.name);
+    return out;
+  }
+  std::vector<std::string> active_names() const {
+    std::vector<std::string> out;
+    for (const auto& e : entries_)
+      if (e.active) out.push_back(e.name);
+    return out;
+  }
+  /// Rows of the active constraints.
+  int nc() const {
+    int n = 0;
+    for (const auto& e : entries_)
+      if (e.active) n += e.model->dimension();
+    return n;
+  }
+  /// Rows of all constraints, active or not.
+  int nc_total() const {
+    int n = 0;
+    for (const auto& e : entries_) n += e.model->dimension();
+    return n;
+  }
+  std::size_t size() const { return entries_.size(); }
+  const std::vector<Entry>& entries() const { return entries_; }
+  const std::shared_ptr<StateMultibody>& state() const { return state_; }
+  int nu() const { return nu_; }
+  bool frozen() const { return frozen_; }
+  /// Called by the dynamics models that use this set.
+  void freeze() const { frozen_ = true; }
+
+ private:
+  std::size_t index(const std::string& name) const {
+    for (std::size_t i = 0; i < entries_.size(); ++i)
+      if (entries_[i].name == name) return i;
+    throw std::invalid_argument(unknown_name_message(kind_, name, names()) + " (" + kind_ + "s: " + joined_names() +
+                                ")");
+  }
+  std::string joined_names() const {
+    if (entries_.empty()) return "none";
+    std::string s;
+    for (std::size_t i = 0; i < entries_.size(); ++i) s += (i ? ", " : "") + entries_[i].name;
+    return s;
+  }
+  void check_not_frozen(const char* what) const {
+    if (frozen_)
+      throw std::invalid_argument("cannot " + std::string(what) + " a " + kind_ + ": this " + kind_ +
+                                  " set is used by a dynamics model (build a new set; set_active still works)");
+  }
+
+  std::shared_ptr<StateMultibody> state_;
+  int nu_;
+  std::string kind_;
+  std::vector<Entry> entries_;
+  mutable bool frozen_ = false;
+};
+
+class ContactSet : public NamedConstraintSet<ContactModel> {
+ public:
+  explicit ContactSet(std::shared_ptr<StateMultibody> state, int nu = -1)
+      : NamedConstraintSet<ContactModel>(std::move(state), nu, "contact") {}
+};
+
+}  // namespace locomo

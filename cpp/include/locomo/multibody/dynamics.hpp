@@ -1,0 +1,100 @@
+// Whole-body forward dynamics as DifferentialActionModels (a = f(q, v, u), τ = S u):
+//   free:    a = ABA(q, v, τ); derivatives from computeABADerivatives (Carpentier & Mansard 2018).
+//   contact: the KKT system of thesis eq. 3.15
+//              [M  Jcᵀ] [ a ]   [τ − b]
+//              [Jc  0 ] [−λ ] = [ −a0 ],   a0 = J̇c v + Baumgarte terms,
+//            solved through the Schur complement (Jc M⁻¹ Jcᵀ + ρ I) λ = −(a0 + Jc M⁻¹ (τ − b)); ρ ≥ 0 is a
+//            damping for rank-deficient Jc (it solves Jc a + a0 + ρ λ = 0). Derivatives (eq. 3.16): the
+//            same system with right-hand side −[∂RNEA(q, v, a, λ)/∂x − S ∂u; ∂(Jc a + a0)/∂x], from
+//            computeRNEADerivatives and the frame acceleration derivatives.
+// Both fill DataCollectorMultibody (see data.hpp) for the residuals of their costs.
+#pragma once
+
+#include "locomo/core/action.hpp"
+#include "locomo/multibody/contacts.hpp"
+#include "locomo/multibody/data.hpp"
+
+namespace locomo {
+
+class DifferentialActionModelFreeFwdDynamics;
+
+struct DifferentialActionDataFreeFwdDynamics : public DifferentialActionData {
+  explicit DifferentialActionDataFreeFwdDynamics(const DifferentialActionModelFreeFwdDynamics& model);
+  pinocchio::Data pinocchio;
+  VectorXd tau;
+  MatrixXd dtau_du;
+  DataCollectorMultibody multibody;
+};
+
+class DifferentialActionModelFreeFwdDynamics : public DifferentialActionModel {
+ public:
+  DifferentialActionModelFreeFwdDynamics(std::shared_ptr<StateMultibody> state, std::shared_ptr<Actuation> actuation,
+                                         std::shared_ptr<CostSum> costs = nullptr);
+  std::shared_ptr<DifferentialActionData> createData() const override;
+  const std::shared_ptr<StateMultibody>& multibody_state() const { return mstate_; }
+  const std::shared_ptr<Actuation>& actuation() const { return actuation_; }
+
+ protected:
+  void calcDynamics(DifferentialActionData& data, const VecRef& x, const VecRef& u) const override;
+  void calcDynamicsDiff(DifferentialActionData& data, const VecRef& x, const VecRef& u) const override;
+  DataCollector* shared(DifferentialActionData& data) const override;
+
+ private:
+  std::shared_ptr<StateMultibody> mstate_;
+  std::shared_ptr<Actuation> actuation_;
+};
+
+/// KKT buffers shared by contact and impulse dynamics, sized for every constraint of the set; the
+/// active ones occupy the first nc rows.
+struct ConstraintKKTData {
+  ConstraintKKTData(int nv, int nc_total, int ncols);
+  int nc = 0;                  // active rows at the last calc
+  bool solved = false;         // false when the Schur complement was not positive definite
+  MatrixXd Jc;                 // nc_total × nv
+  MatrixXd MinvJt;             // nv × nc_total: M⁻¹ Jcᵀ
+  MatrixXd schur;              // nc_total × nc_total: its lower triangle holds the Cholesky factor
+  VectorXd drift, lambda;      // nc_total
+  MatrixXd dconstraint_dx;     // nc_total × ndx: ∂(constraint)/∂x
+  MatrixXd rhs;                // nv × ncols: right-hand sides of the derivative solve
+  MatrixXd dlambda;            // nc_total × ncols
+  std::vector<pinocchio::Force> fext;  // per joint (LOCAL)
+};
+
+class DifferentialActionModelContactFwdDynamics;
+
+struct DifferentialActionDataContactFwdDynamics : public DifferentialActionData {
+  explicit DifferentialActionDataContactFwdDynamics(const DifferentialActionModelContactFwdDynamics& model);
+  pinocchio::Data pinocchio;
+  VectorXd tau;
+  MatrixXd dtau_du;
+  ConstraintKKTData kkt;
+  VectorXd zero_nv;
+  std::vector<FrameConstraintData> constraint_datas;  // one per contact of the set (same order)
+  std::vector<ContactForceData> contacts;             // one per contact of the set (same order)
+  DataCollectorMultibody multibody;
+};
+
+class DifferentialActionModelContactFwdDynamics : public DifferentialActionModel {
+ public:
+  DifferentialActionModelContactFwdDynamics(std::shared_ptr<StateMultibody> state,
+                                            std::shared_ptr<Actuation> actuation, std::shared_ptr<ContactSet> contacts,
+                                            std::shared_ptr<CostSum> costs = nullptr, double damping = 0.);
+  std::shared_ptr<DifferentialActionData> createData() const override;
+  const std::shared_ptr<StateMultibody>& multibody_state() const { return mstate_; }
+  const std::shared_ptr<Actuation>& actuation() const { return actuation_; }
+  const std::shared_ptr<ContactSet>& contacts() const { return contacts_; }
+  double damping() const { return damping_; }
+
+ protected:
+  void calcDynamics(DifferentialActionData& data, const VecRef& x, const VecRef& u) const override;
+  void calcDynamicsDiff(DifferentialActionData& data, const VecRef& x, const VecRef& u) const override;
+  DataCollector* shared(DifferentialActionData& data) const override;
+
+ private:
+  std::shared_ptr<StateMultibody> mstate_;
+  std::shared_ptr<Actuation> actuation_;
+  std::shared_ptr<ContactSet> contacts_;
+  double damping_;
+};
+
+}  // namespace locomo
