@@ -28,7 +28,14 @@ void bind_multibody(nb::module_& m) {
       .def_prop_ro("lower_position_limit", &Robot::lower_position_limit)
       .def_prop_ro("upper_position_limit", &Robot::upper_position_limit)
       .def_prop_ro("velocity_limit", &Robot::velocity_limit)
-      .def_prop_ro("effort_limit", &Robot::effort_limit);
+      .def_prop_ro("effort_limit", &Robot::effort_limit)
+      .def_prop_ro("armature", &Robot::armature)
+      .def_prop_ro("joint_names", &Robot::joint_names)
+      .def("joint_id", [](const Robot& r, const std::string& n) { return std::size_t(r.joint_id(n)); }, "name"_a)
+      .def("reduced", &Robot::reduced, "locked_joints"_a, "reference_q"_a, "name"_a = "",
+           "The robot with these joints locked at reference_q (their inertia lumped into the parents)")
+      .def("without_subtrees", &Robot::without_subtrees, "subtree_roots"_a, "append_frame_inertias"_a = false,
+           "name"_a = "", "The robot without these joints and everything they support (their mass dropped)");
   m.def("closest_names", &closest_names, "name"_a, "candidates"_a, "count"_a = 5);
 
   nb::class_<StateMultibody, State>(m, "StateMultibody")

@@ -4,6 +4,7 @@
 #include <fstream>
 #include <pinocchio/algorithm/center-of-mass.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/model.hpp>
 #include <pinocchio/parsers/srdf.hpp>
 #include <pinocchio/parsers/urdf.hpp>
 
@@ -25,6 +26,27 @@ std::size_t edit_distance(const std::string& a, const std::string& b) {
   return prev[b.size()];
 }
 bool file_exists(const std::string& path) { return std::ifstream(path).good(); }
+
+// Copies, joint by joint (matched by name), the per-joint parameters that model-building algorithms may
+// not carry over: rotor parameters, armature and the reference configurations.
+void copy_joint_parameters(const pinocchio::Model& from, pinocchio::Model& to) {
+  to.referenceConfigurations.clear();
+  for (const auto& kv : from.referenceConfigurations) {
+    VectorXd q = pinocchio::neutral(to);
+    for (pinocchio::JointIndex j = 1; j < pinocchio::JointIndex(to.njoints); ++j) {
+      const auto i = from.getJointId(to.names[j]);
+      q.segment(to.idx_qs[j], to.nqs[j]) = kv.second.segment(from.idx_qs[i], from.nqs[i]);
+    }
+    to.referenceConfigurations[kv.first] = q;
+  }
+  for (pinocchio::JointIndex j = 1; j < pinocchio::JointIndex(to.njoints); ++j) {
+    const auto i = from.getJointId(to.names[j]);
+    const int iv = to.idx_vs[j], nv = to.nvs[j], jv = from.idx_vs[i];
+    to.armature.segment(iv, nv) = from.armature.segment(jv, nv);
+    to.rotorInertia.segment(iv, nv) = from.rotorInertia.segment(jv, nv);
+    to.rotorGearRatio.segment(iv, nv) = from.rotorGearRatio.segment(jv, nv);
+  }
+}
 }  // namespace
 
 std::vector<std::string> closest_names(const std::string& name, const std::vector<std::string>& candidates,
@@ -66,6 +88,8 @@ std::shared_ptr<Robot> Robot::fromURDF(const std::string& urdf, const std::strin
       pinocchio::srdf::loadReferenceConfigurations(model, srdf, false);
       try {
         pinocchio::srdf::loadRotorParameters(model, srdf, false);
+        // reflected rotor inertia, as example-robot-data's loaders set it
+        model.armature = model.rotorInertia.cwiseProduct(model.rotorGearRatio.cwiseAbs2());
       } catch (const std::exception&) {
         // rotor parameters are optional
       }
@@ -79,6 +103,71 @@ std::shared_ptr<Robot> Robot::fromURDF(const std::string& urdf, const std::strin
 Robot::Robot(pinocchio::Model model, std::string name) : model_(std::move(model)), name_(std::move(name)) {
   floating_base_ = model_.njoints > 1 && model_.joints[1].shortname() == "JointModelFreeFlyer";
   mass_ = pinocchio::computeTotalMass(model_);
+}
+
+std::shared_ptr<Robot> Robot::reduced(const std::vector<std::string>& locked_joints, const VecRef& reference_q,
+                                      const std::string& name) const {
+  check_vector("reference configuration", reference_q, model_.nq);
+  std::vector<pinocchio::JointIndex> ids;
+  for (const auto& j : locked_joints) {
+    const auto id = joint_id(j);
+    if (id == 1 && floating_base_) throw std::invalid_argument("cannot lock the floating base joint '" + j + "'");
+    ids.push_back(id);
+  }
+  pinocchio::Model reduced_model;
+  pinocchio::buildReducedModel(model_, ids, reference_q, reduced_model);
+  copy_joint_parameters(model_, reduced_model);
+  return std::make_shared<Robot>(std::move(reduced_model), name.empty() ? name_ : name);
+}
+
+std::shared_ptr<Robot> Robot::without_subtrees(const std::vector<std::string>& subtree_roots,
+                                               bool append_frame_inertias, const std::string& name) const {
+  using pinocchio::JointIndex;
+  const auto n = std::size_t(model_.njoints);
+  std::vector<bool> removed(n, false);
+  for (const auto& j : subtree_roots) {
+    const auto id = joint_id(j);
+    if (id == 1) throw std::invalid_argument("cannot remove the root joint '" + j + "'");
+    removed[id] = true;
+  }
+  // joints are ordered parents first: a joint is removed with its parent
+  for (JointIndex i = 1; i < n; ++i) removed[i] = removed[i] || removed[model_.parents[i]];
+
+  pinocchio::Model out;
+  out.name = model_.name;
+  out.gravity = model_.gravity;
+  std::vector<JointIndex> new_id(n, 0);
+  for (JointIndex i = 1; i < n; ++i) {
+    if (removed[i]) continue;
+    const auto& m = model_;
+    const int iq = m.idx_qs[i], nq = m.nqs[i], iv = m.idx_vs[i], nv = m.nvs[i];
+    new_id[i] = out.addJoint(new_id[m.parents[i]], m.joints[i], m.jointPlacements[i], m.names[i],
+                             m.lowerEffortLimit.segment(iv, nv), m.upperEffortLimit.segment(iv, nv),
+                             m.lowerVelocityLimit.segment(iv, nv), m.upperVelocityLimit.segment(iv, nv),
+                             m.lowerPositionLimit.segment(iq, nq), m.upperPositionLimit.segment(iq, nq),
+                             m.positionLimitMargin.segment(iq, nq), m.lowerDryFrictionLimit.segment(iv, nv),
+                             m.upperDryFrictionLimit.segment(iv, nv), m.damping.segment(iv, nv));
+    out.appendBodyToJoint(new_id[i], m.inertias[i], pinocchio::SE3::Identity());
+  }
+  std::vector<pinocchio::FrameIndex> new_frame(model_.frames.size(), 0);
+  for (std::size_t f = 1; f < model_.frames.size(); ++f) {  // frame 0 is the universe
+    pinocchio::Frame frame = model_.frames[f];
+    if (removed[frame.parentJoint]) continue;
+    frame.parentJoint = new_id[frame.parentJoint];
+    frame.parentFrame = new_frame[frame.parentFrame];
+    new_frame[f] = out.addFrame(frame, append_frame_inertias);
+  }
+  copy_joint_parameters(model_, out);
+  return std::make_shared<Robot>(std::move(out), name.empty() ? name_ : name);
+}
+
+std::vector<std::string> Robot::joint_names() const {
+  return std::vector<std::string>(model_.names.begin() + 1, model_.names.end());
+}
+pinocchio::JointIndex Robot::joint_id(const std::string& joint_name) const {
+  if (!model_.existJointName(joint_name))
+    throw std::invalid_argument(unknown_name_message("joint", joint_name, joint_names()));
+  return model_.getJointId(joint_name);
 }
 
 pinocchio::FrameIndex Robot::frame_id(const std::string& frame_name) const {
