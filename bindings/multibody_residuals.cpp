@@ -9,6 +9,7 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include "locomo/core/cost.hpp"
 #include "locomo/multibody/residuals.hpp"
 
 namespace nb = nanobind;
@@ -31,6 +32,8 @@ long count_allocations(F&& fn) {
   fn();
   return stop();
 }
+
+VectorXd to_vector(const std::vector<double>& v) { return Eigen::Map<const VectorXd>(v.data(), Eigen::Index(v.size())); }
 
 VectorXd control_or_zero(const Residual& r, const std::optional<VectorXd>& u) {
   if (!u) return VectorXd::Zero(r.nu());
@@ -105,8 +108,12 @@ void bind_multibody_residuals(nb::module_& m) {
   nb::class_<WrenchCone>(m, "WrenchCone",
                          "Contact wrench cone of a rectangular foot: friction, CoP in the box, yaw torque; "
                          "box = (half length, half width) (Crocoddyl's box is twice that)")
-      .def(nb::init<const MatRef&, double, const VecRef&, int, bool, double, double>(), "rotation"_a, "mu"_a, "box"_a,
-           "nfacets"_a = 4, "inner_appr"_a = true, "min_normal_force"_a = 0.,
+      .def("__init__",
+           [](WrenchCone* self, const MatRef& rotation, double mu, const std::vector<double>& box, int nfacets,
+              bool inner_appr, double min_force, double max_force) {
+             new (self) WrenchCone(rotation, mu, to_vector(box), nfacets, inner_appr, min_force, max_force);
+           },
+           "rotation"_a, "mu"_a, "box"_a, "nfacets"_a = 4, "inner_appr"_a = true, "min_normal_force"_a = 0.,
            "max_normal_force"_a = std::numeric_limits<double>::infinity())
       .def_prop_ro("nr", &WrenchCone::nr)
       .def_prop_ro("A", &WrenchCone::A)
@@ -118,7 +125,11 @@ void bind_multibody_residuals(nb::module_& m) {
       .def_prop_ro("nfacets", &WrenchCone::nfacets)
       .def_prop_ro("inner_appr", &WrenchCone::inner_appr);
   nb::class_<CoPSupport>(m, "CoPSupport", "CoP inside the foot rectangle: A w ≤ 0; box = (half length, half width)")
-      .def(nb::init<const MatRef&, const VecRef&>(), "rotation"_a, "box"_a)
+      .def("__init__",
+           [](CoPSupport* self, const MatRef& rotation, const std::vector<double>& box) {
+             new (self) CoPSupport(rotation, to_vector(box));
+           },
+           "rotation"_a, "box"_a)
       .def_prop_ro("nr", &CoPSupport::nr)
       .def_prop_ro("A", &CoPSupport::A)
       .def_prop_ro("lb", &CoPSupport::lb)
@@ -153,6 +164,18 @@ void bind_multibody_residuals(nb::module_& m) {
   m.def("state_limit_bounds", &state_limit_bounds, "state"_a,
         "(lb, ub) on r = x ⊖ state.zero(): joint position limits (±inf where the tangent is not the "
         "configuration, e.g. the free flyer), then ±velocity limits");
+
+  m.def("cost_residual_data",
+        [](const CostSum& costs, const CostSumData& data, const std::string& name) {
+          const auto names = costs.names();
+          for (std::size_t i = 0; i < names.size(); ++i)
+            if (names[i] == name) {
+              if (i >= data.terms.size()) throw std::invalid_argument("cost data is stale (created before '" + name + "' was added)");
+              return data.terms[i].residual;
+            }
+          throw std::invalid_argument(unknown_name_message("cost", name, names));
+        },
+        "costs"_a, "data"_a, "name"_a, "The residual data (r, Rx, Ru) of the cost term `name` after calc / calcDiff");
 
   // ------------------------------------------------------------ standalone evaluation
   nb::class_<ResidualEvaluator>(m, "ResidualEvaluator",

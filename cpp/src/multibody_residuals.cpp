@@ -203,6 +203,8 @@ void ResidualFrameVelocity::calcDiff(ResidualData& data, const VecRef&, const Ve
   // LOCAL_WORLD_ALIGNED: v_w = diag(R, R) v_l. Pinocchio 4.0's getFrameVelocityDerivatives(LOCAL_WORLD_ALIGNED)
   // disagrees with finite differences, so derive it from the LOCAL one: with R(q ⊕ δq) = R exp(J_ω δq),
   //   ∂v_w/∂q = diag(R, R) (∂v_l/∂q − [[v_l]×; [ω_l]×] J_ω),   ∂v_w/∂v = diag(R, R) J_l   (J_l = ∂v_l/∂v).
+  d.J.setZero();  // getFrameVelocityDerivatives leaves some entries untouched; we modify J in place below
+  d.Jv.setZero();
   pinocchio::getFrameVelocityDerivatives(model(), pd, frame_id_, pinocchio::LOCAL, d.J, d.Jv);
   const pinocchio::Motion vl = pinocchio::getFrameVelocity(model(), pd, frame_id_, pinocchio::LOCAL);
   const Eigen::Matrix3d& R = pd.oMf[frame_id_].rotation();
