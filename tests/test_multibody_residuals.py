@@ -79,6 +79,14 @@ def kinematic_residuals(name):
     }
 
 
+def aim_near(kind, residual, x):
+    """Placement and rotation references within 2 rad of the frame's rotation at x: the rotation error
+    stays away from π, where log3 is not differentiable (its branch cut) and finite differences fail."""
+    if kind in ("placement", "rotation"):
+        placement = frame_placement(residual.state, residual.frame, x) @ random_placement(max_angle=2.0)
+        residual.reference = placement if kind == "placement" else placement[:3, :3]
+
+
 DEPENDENCE = {  # (q, v, u)
     "placement": (True, False, False), "translation": (True, False, False), "rotation": (True, False, False),
     "velocity_local": (True, True, False), "velocity_world_aligned": (True, True, False),
@@ -96,10 +104,7 @@ def test_kinematic_residual_jacobians(name, kind):
     worst = 0.0
     for _ in range(3):
         x = state.rand()
-        if kind in ("placement", "rotation"):
-            # keep the rotation error away from π, where log3 is not differentiable (its branch cut)
-            placement = frame_placement(state, residual.frame, x) @ random_placement(max_angle=2.0)
-            residual.reference = placement if kind == "placement" else placement[:3, :3]
+        aim_near(kind, residual, x)
         Rx = ev.calcDiff(x).Rx.copy()
         numeric = fd.jacobian_x(lambda xx: ev.calc(xx).r.copy(), state, x)
         worst = max(worst, fd.rel_err(Rx, numeric))
@@ -276,6 +281,12 @@ def contact_model(name, extra_costs=True):
     return locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts, costs), state, costs
 
 
+def aim_costs_near(costs, x):
+    for kind in ("placement", "rotation"):
+        if kind in costs:
+            aim_near(kind, costs[kind].residual, x)
+
+
 def residual_jacobian_errors(model, state, costs, x, u):
     """{cost name: (Rx error, Ru error)} of every cost term of a differential model against FD."""
     data = model.createData()
@@ -302,6 +313,7 @@ def test_residuals_inside_contact_dynamics(name):
     contract): Rx and Ru against finite differences of the whole node."""
     model, state, costs = contact_model(name)
     x, u = state.rand(), np.random.randn(model.nu)
+    aim_costs_near(costs, x)
     errors = residual_jacobian_errors(model, state, costs, x, u)
     assert set(errors) >= {"force", "friction", "placement", "momentum"}
     worst = max(max(e) for e in errors.values())
@@ -315,7 +327,9 @@ def test_residuals_inside_free_dynamics(name):
     for kind, res in kinematic_residuals(name).items():
         costs.add(kind, res, 1.0)
     model = locomo.DifferentialActionModelFreeFwdDynamics(state, actuation, costs)
-    errors = residual_jacobian_errors(model, state, costs, state.rand(), np.random.randn(actuation.nu))
+    x = state.rand()
+    aim_costs_near(costs, x)
+    errors = residual_jacobian_errors(model, state, costs, x, np.random.randn(actuation.nu))
     worst = max(max(e) for e in errors.values())
     assert worst < FD_TOL, errors
 
