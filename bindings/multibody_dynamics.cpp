@@ -1,6 +1,7 @@
 // Bindings of the multibody dynamics: contacts, impulses, free / contact forward dynamics, impulse dynamics.
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/shared_ptr.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
@@ -43,6 +44,27 @@ ContactForceData find_force(const Data& d, const std::string& name) {
     names.push_back(c.name);
   }
   throw std::invalid_argument(unknown_name_message("contact", name, names));
+}
+
+/// calc / calcDiff with the argument checks of the core bindings plus finiteness (NaN/inf → ValueError).
+template <class Model, class Data>
+void check_call(const Model& model, const Data& data, const VecRef& x, const std::optional<VectorXd>& u) {
+  if (data.Lx.size() != model.state()->ndx() || data.Lu.size() != model.nu())
+    throw std::invalid_argument("data was not created by this model (use model.createData())");
+  model.state()->check_state("x", x);
+  if (u) check_vector("u", *u, model.nu());
+}
+
+template <class Model, class Data, class Class>
+void bind_checked_calls(Class& cls) {
+  cls.def("calc", [](const Model& model, Data& data, const VecRef& x, std::optional<VectorXd> u) {
+        check_call(model, data, x, u);
+        if (u) model.calc(data, x, *u); else model.calc(data, x);
+      }, "data"_a, "x"_a, "u"_a = nb::none(), "Running node with u, terminal node without.")
+      .def("calcDiff", [](const Model& model, Data& data, const VecRef& x, std::optional<VectorXd> u) {
+        check_call(model, data, x, u);
+        if (u) model.calcDiff(data, x, *u); else model.calcDiff(data, x);
+      }, "data"_a, "x"_a, "u"_a = nb::none());
 }
 
 template <class Set, class Class>
@@ -130,9 +152,10 @@ void bind_multibody_dynamics(nb::module_& m) {
       .def_prop_ro("contact_forces", [](const DifferentialActionDataFreeFwdDynamics&) {
         return std::vector<ContactForceData>();
       });
-  nb::class_<DifferentialActionModelFreeFwdDynamics, DifferentialActionModel>(m,
-                                                                              "DifferentialActionModelFreeFwdDynamics")
-      .def(nb::init<std::shared_ptr<StateMultibody>, std::shared_ptr<Actuation>, std::shared_ptr<CostSum>>(),
+  nb::class_<DifferentialActionModelFreeFwdDynamics, DifferentialActionModel> free_dynamics(
+      m, "DifferentialActionModelFreeFwdDynamics");
+  bind_checked_calls<DifferentialActionModel, DifferentialActionData>(free_dynamics);
+  free_dynamics.def(nb::init<std::shared_ptr<StateMultibody>, std::shared_ptr<Actuation>, std::shared_ptr<CostSum>>(),
            "state"_a, "actuation"_a, "costs"_a = nb::none())
       .def_prop_ro("actuation", &DifferentialActionModelFreeFwdDynamics::actuation);
 
@@ -156,9 +179,10 @@ void bind_multibody_dynamics(nb::module_& m) {
       .def_ro("contact_forces", &DifferentialActionDataContactFwdDynamics::contacts,
               "One ContactForceData per contact of the set (inactive ones are zero)")
       .def("contact_force", &find_force<DifferentialActionDataContactFwdDynamics>, "name"_a);
-  nb::class_<DifferentialActionModelContactFwdDynamics, DifferentialActionModel>(
-      m, "DifferentialActionModelContactFwdDynamics")
-      .def(nb::init<std::shared_ptr<StateMultibody>, std::shared_ptr<Actuation>, std::shared_ptr<ContactSet>,
+  nb::class_<DifferentialActionModelContactFwdDynamics, DifferentialActionModel> contact_dynamics(
+      m, "DifferentialActionModelContactFwdDynamics");
+  bind_checked_calls<DifferentialActionModel, DifferentialActionData>(contact_dynamics);
+  contact_dynamics.def(nb::init<std::shared_ptr<StateMultibody>, std::shared_ptr<Actuation>, std::shared_ptr<ContactSet>,
                     std::shared_ptr<CostSum>, double>(),
            "state"_a, "actuation"_a, "contacts"_a, "costs"_a = nb::none(), "damping"_a = 0.)
       .def_prop_ro("actuation", &DifferentialActionModelContactFwdDynamics::actuation)
@@ -177,8 +201,9 @@ void bind_multibody_dynamics(nb::module_& m) {
               "One ContactForceData per impulse of the set: force = Λ (N·s, local frame)")
       .def("contact_force", &find_force<ActionDataImpulseFwdDynamics>, "name"_a)
       .def_ro("costs", &ActionDataImpulseFwdDynamics::costs);
-  nb::class_<ActionModelImpulseFwdDynamics, ActionModel>(m, "ActionModelImpulseFwdDynamics")
-      .def(nb::init<std::shared_ptr<StateMultibody>, std::shared_ptr<ImpulseSet>, std::shared_ptr<CostSum>, double,
+  nb::class_<ActionModelImpulseFwdDynamics, ActionModel> impulse_dynamics(m, "ActionModelImpulseFwdDynamics");
+  bind_checked_calls<ActionModel, ActionData>(impulse_dynamics);
+  impulse_dynamics.def(nb::init<std::shared_ptr<StateMultibody>, std::shared_ptr<ImpulseSet>, std::shared_ptr<CostSum>, double,
                     double>(),
            "state"_a, "impulses"_a, "costs"_a = nb::none(), "restitution"_a = 0., "damping"_a = 0.)
       .def_prop_ro("impulses", &ActionModelImpulseFwdDynamics::impulses)

@@ -53,27 +53,50 @@ void init_constraint_data(const Set& set, int nv, int ndx, int nu, std::vector<F
   (void)nv;
 }
 
-/// M = U D Uᵀ (Pinocchio's sparse Cholesky of data.M), then M⁻¹ Jcᵀ and the Cholesky factor of the
-/// Schur complement Jc M⁻¹ Jcᵀ + ρ I (in place, lower triangle). Returns false if it is not positive
-/// definite (rank-deficient Jc without damping).
+/// M = U D Uᵀ (Pinocchio's sparse Cholesky of data.M), W = D^-1/2 U⁻¹ Jcᵀ and the Cholesky factor of
+/// the Schur complement Jc M⁻¹ Jcᵀ + ρ I = Wᵀ W + ρ I (in place, lower triangle). Returns false if it
+/// is not positive definite (rank-deficient Jc without damping).
 bool factorize_kkt(const pinocchio::Model& model, pinocchio::Data& pin, ConstraintKKTData& k, double damping) {
   pinocchio::cholesky::decompose(model, pin);
   const int nc = k.nc;
   k.solved = true;
   if (nc == 0) return true;
-  auto MinvJt = k.MinvJt.leftCols(nc);
-  MinvJt = k.Jc.topRows(nc).transpose();
-  pinocchio::cholesky::solve(model, pin, MinvJt);
+  auto W = k.W.leftCols(nc);
+  W = k.Jc.topRows(nc).transpose();
+  pinocchio::cholesky::Uiv(model, pin, W);
+  k.sqrt_Dinv = pin.Dinv.cwiseSqrt();
+  W = k.sqrt_Dinv.asDiagonal() * W;
   Eigen::Ref<MatrixXd> S = k.schur.topLeftCorner(nc, nc);
-  S.noalias() = k.Jc.topRows(nc) * MinvJt;
+  S.triangularView<Eigen::Lower>() = W.transpose() * W;
   S.diagonal().array() += damping;
   const double scale = S.diagonal().cwiseAbs().maxCoeff();
-  Eigen::LLT<Eigen::Ref<MatrixXd>> llt(S);  // in place
+  Eigen::LLT<Eigen::Ref<MatrixXd>> llt(S);  // in place, reads the lower triangle
   if (llt.info() != Eigen::Success) return k.solved = false;
   // a pivot ~ 0 relative to the diagonal means a (numerically) rank-deficient Jc
   const double min_pivot = S.diagonal().minCoeff();
   if (!(min_pivot * min_pivot > 1e-13 * scale)) return k.solved = false;
   return true;
+}
+
+/// Local joint accelerations (data.a) at (q, v, a) from those at (q, v, 0) (data.a, the drifts) and the
+/// world joint Jacobians: the part due to a is Σ_support J_j a_j in the world frame.
+void add_joint_accelerations(const pinocchio::Model& model, pinocchio::Data& pin, const VectorXd& a,
+                             std::vector<pinocchio::Motion>& dacc) {
+  dacc[0].setZero();
+  for (pinocchio::JointIndex i = 1; i < pinocchio::JointIndex(model.njoints); ++i) {
+    const int iv = model.joints[i].idx_v(), n = model.joints[i].nv();
+    dacc[i] = dacc[model.parents[i]];
+    dacc[i].toVector().noalias() += pin.J.middleCols(iv, n) * a.segment(iv, n);
+    pin.a[i] += pin.oMi[i].actInv(dacc[i]);
+  }
+}
+
+/// data.a from data.a_gf (accelerations biased by −gravity, as RNEA / ABA leave them) and oMi.
+void remove_gravity_bias(const pinocchio::Model& model, pinocchio::Data& pin) {
+  for (pinocchio::JointIndex i = 1; i < pinocchio::JointIndex(model.njoints); ++i) {
+    pin.a[i] = pin.a_gf[i];
+    pin.a[i].linear().noalias() += pin.oMi[i].rotation().transpose() * model.gravity.linear();
+  }
 }
 
 /// X ← (Jc M⁻¹ Jcᵀ + ρ I)⁻¹ X, with the factor of factorize_kkt.
@@ -317,8 +340,9 @@ void DifferentialActionModelFreeFwdDynamics::calcDynamics(DifferentialActionData
   actuation_->calc(d.tau, u);
   pinocchio::aba(model, d.pinocchio, q, v, d.tau);
   d.xout = d.pinocchio.ddq;
-  // shared data for the residuals: kinematics at (q, v, a), frames, CoM
-  pinocchio::forwardKinematics(model, d.pinocchio, q, v, d.xout);
+  // shared data for the residuals: kinematics at (q, v, a) (ABA leaves liMi, v and a_gf), frames, CoM
+  pinocchio::updateGlobalPlacements(model, d.pinocchio);
+  remove_gravity_bias(model, d.pinocchio);
   pinocchio::updateFramePlacements(model, d.pinocchio);
   pinocchio::centerOfMass(model, d.pinocchio, pinocchio::ACCELERATION, false);
 }
@@ -339,17 +363,17 @@ void DifferentialActionModelFreeFwdDynamics::calcDynamicsDiff(DifferentialAction
 
 // ---------------------------------------------------------------- contact forward dynamics
 ConstraintKKTData::ConstraintKKTData(int nv, int nc_total, int ncols)
-    : Jc(MatrixXd::Zero(nc_total, nv)), MinvJt(MatrixXd::Zero(nv, nc_total)),
+    : Jc(MatrixXd::Zero(nc_total, nv)), W(MatrixXd::Zero(nv, nc_total)), sqrt_Dinv(VectorXd::Zero(nv)),
       schur(MatrixXd::Zero(nc_total, nc_total)), drift(VectorXd::Zero(nc_total)), lambda(VectorXd::Zero(nc_total)),
-      dconstraint_dx(MatrixXd::Zero(nc_total, 2 * nv)), rhs(MatrixXd::Zero(nv, ncols)),
+      dconstraint_dx(MatrixXd::Zero(nc_total, 2 * nv)), rhs(MatrixXd::Zero(nv, ncols)), Mfactor(MatrixXd::Zero(nv, nv)),
       dlambda(MatrixXd::Zero(nc_total, ncols)) {}
 
 DifferentialActionDataContactFwdDynamics::DifferentialActionDataContactFwdDynamics(
     const DifferentialActionModelContactFwdDynamics& m)
     : DifferentialActionData(m), pinocchio(m.multibody_state()->model()), tau(VectorXd::Zero(m.state()->nv())),
       dtau_du(m.actuation()->selection()),
-      kkt(m.state()->nv(), m.contacts()->nc_total(), m.state()->ndx() + m.nu()),
-      zero_nv(VectorXd::Zero(m.state()->nv())) {
+      kkt(m.state()->nv(), m.contacts()->nc_total(), m.state()->ndx() + m.nu() + m.contacts()->nc_total()),
+      joint_dacc(m.multibody_state()->model().njoints, pinocchio::Motion::Zero()) {
   kkt.fext.assign(m.multibody_state()->model().njoints, pinocchio::Force::Zero());
   init_constraint_data(*m.contacts(), m.state()->nv(), m.state()->ndx(), m.nu(), constraint_datas, contacts);
   multibody.pinocchio = &pinocchio;
@@ -395,10 +419,10 @@ void DifferentialActionModelContactFwdDynamics::calcDynamics(DifferentialActionD
   const auto v = x.tail(nv);
   actuation_->calc(d.tau, u);
 
-  // b(q, v), M(q) and the joint Jacobians, then the kinematics at (q, v, a = 0) for the drifts J̇c v
+  // b(q, v) (leaves v and the drift accelerations biased by gravity), M(q), oMi and the joint Jacobians
   pinocchio::nonLinearEffects(model, pin, q, v);
   pinocchio::crba(model, pin, q, pinocchio::Convention::WORLD);
-  pinocchio::forwardKinematics(model, pin, q, v, d.zero_nv);
+  remove_gravity_bias(model, pin);  // data.a: accelerations at a = 0, for the drifts J̇c v
   pinocchio::updateFramePlacements(model, pin);
   int row = 0;
   const auto& entries = contacts_->entries();
@@ -411,24 +435,26 @@ void DifferentialActionModelContactFwdDynamics::calcDynamics(DifferentialActionD
   k.nc = row;
 
   // eq. 3.15 through the Schur complement: a_free = M⁻¹(τ − b),
-  // λ = −(Jc M⁻¹ Jcᵀ + ρ I)⁻¹ (a0 + Jc a_free), a = a_free + M⁻¹ Jcᵀ λ
+  // λ = −(Jc M⁻¹ Jcᵀ + ρ I)⁻¹ (a0 + Jc a_free), a = M⁻¹(τ − b + Jcᵀ λ)
   if (!factorize_kkt(model, pin, k, damping_)) {
     set_constraints_nan(k, d.xout);
   } else {
     d.xout = d.tau - pin.nle;
-    pinocchio::cholesky::solve(model, pin, d.xout);
     if (k.nc > 0) {
       auto lambda = k.lambda.head(k.nc);
+      pinocchio::cholesky::solve(model, pin, d.xout);
       lambda = -k.drift.head(k.nc);
       lambda.noalias() -= k.Jc.topRows(k.nc) * d.xout;
       schur_solve_in_place(k, lambda);
-      d.xout.noalias() += k.MinvJt.leftCols(k.nc) * lambda;
+      d.xout = d.tau - pin.nle;
+      d.xout.noalias() += k.Jc.topRows(k.nc).transpose() * lambda;
     }
+    pinocchio::cholesky::solve(model, pin, d.xout);
   }
   scatter_forces(*contacts_, k, d.contacts, false, mstate_->ndx());
 
   // shared data for the residuals: kinematics at (q, v, a), frames, CoM
-  pinocchio::forwardKinematics(model, pin, q, v, d.xout);
+  add_joint_accelerations(model, pin, d.xout, d.joint_dacc);
   pinocchio::centerOfMass(model, pin, pinocchio::ACCELERATION, false);
 }
 
@@ -463,20 +489,29 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
     // eq. 3.16: [M −Jcᵀ; Jc ρI] [∂a; ∂λ] = [S ∂u − ∂RNEA/∂x; −∂(Jc a + a0)/∂x]
     //   Y = M⁻¹ [−∂RNEA/∂q, −∂RNEA/∂v, S],  ∂λ = −(Jc M⁻¹ Jcᵀ + ρ I)⁻¹ ([∂(Jc a + a0)/∂x, 0] + Jc Y),
     //   ∂a = Y + M⁻¹ Jcᵀ ∂λ
+    const int ny = ndx + nu_;
     k.rhs.leftCols(nv) = -pin.dtau_dq;
     k.rhs.middleCols(nv, nv) = -pin.dtau_dv;
-    k.rhs.rightCols(nu_) = d.dtau_du;
-    pinocchio::cholesky::solve(model, pin, k.rhs);
-    d.Fx = k.rhs.leftCols(ndx);
-    d.Fu = k.rhs.rightCols(nu_);
+    k.rhs.middleCols(ndx, nu_) = d.dtau_du;
+    k.rhs.middleCols(ny, nc) = k.Jc.topRows(nc).transpose();
+    // many right-hand sides: a dense Cholesky of M (upper triangle from computeRNEADerivatives) is
+    // faster than Pinocchio's sparse one column by column
+    k.Mfactor.triangularView<Eigen::Upper>() = pin.M.triangularView<Eigen::Upper>();
+    Eigen::LLT<Eigen::Ref<MatrixXd>, Eigen::Upper> llt(k.Mfactor);
+    auto rhs = k.rhs.leftCols(ny + nc);
+    llt.solveInPlace(rhs);
+    const auto Y = k.rhs.leftCols(ny);
+    const auto MinvJt = k.rhs.middleCols(ny, nc);
+    d.Fx = Y.leftCols(ndx);
+    d.Fu = Y.rightCols(nu_);
     if (nc > 0) {
-      auto dl = k.dlambda.topRows(nc);
+      auto dl = k.dlambda.topLeftCorner(nc, ny);
       dl.leftCols(ndx) = -k.dconstraint_dx.topRows(nc);
       dl.rightCols(nu_).setZero();
-      dl.noalias() -= k.Jc.topRows(nc) * k.rhs;
+      dl.noalias() -= k.Jc.topRows(nc) * Y;
       schur_solve_in_place(k, dl);
-      d.Fx.noalias() += k.MinvJt.leftCols(nc) * dl.leftCols(ndx);
-      d.Fu.noalias() += k.MinvJt.leftCols(nc) * dl.rightCols(nu_);
+      d.Fx.noalias() += MinvJt * dl.leftCols(ndx);
+      d.Fu.noalias() += MinvJt * dl.rightCols(nu_);
     }
   }
   scatter_forces(*contacts_, k, d.contacts, true, ndx);
@@ -486,7 +521,8 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
 // ---------------------------------------------------------------- impulse dynamics
 ActionDataImpulseFwdDynamics::ActionDataImpulseFwdDynamics(const ActionModelImpulseFwdDynamics& m)
     : ActionData(m), pinocchio(m.multibody_state()->model()),
-      kkt(m.state()->nv(), m.impulses()->nc_total(), m.state()->ndx()), zero_nv(VectorXd::Zero(m.state()->nv())),
+      kkt(m.state()->nv(), m.impulses()->nc_total(), m.state()->ndx() + m.impulses()->nc_total()),
+      zero_nv(VectorXd::Zero(m.state()->nv())),
       dv(VectorXd::Zero(m.state()->nv())), w(VectorXd::Zero(m.state()->nv())), tau(VectorXd::Zero(m.state()->nv())),
       dtau_du(MatrixXd::Zero(m.state()->nv(), 0)) {
   kkt.fext.assign(m.multibody_state()->model().njoints, pinocchio::Force::Zero());
@@ -560,7 +596,9 @@ void ActionModelImpulseFwdDynamics::calcImpulse(ActionDataImpulseFwdDynamics& d,
       auto lambda = k.lambda.head(k.nc);
       lambda.noalias() = -(1. + restitution_) * (k.Jc.topRows(k.nc) * v);
       schur_solve_in_place(k, lambda);
-      vnext.noalias() += k.MinvJt.leftCols(k.nc) * lambda;
+      d.dv.noalias() = k.Jc.topRows(k.nc).transpose() * lambda;
+      pinocchio::cholesky::solve(model, pin, d.dv);
+      vnext += d.dv;
     }
   }
   scatter_forces(*impulses_, k, d.contacts, false, mstate_->ndx());
@@ -601,21 +639,24 @@ void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics
   } else {
     // q: Y = −M⁻¹ ∂RNEA/∂q, ∂Λ = −S⁻¹(∂(Jc w)/∂q + Jc Y), ∂v⁺ = Y + M⁻¹Jcᵀ ∂Λ
     // v⁻: ∂Λ = −(1 + e) S⁻¹ Jc, ∂v⁺ = I + M⁻¹Jcᵀ ∂Λ
-    auto Y = k.rhs.leftCols(nv);
-    Y = -pin.dtau_dq;
-    pinocchio::cholesky::solve(model, pin, Y);
+    k.rhs.leftCols(nv) = -pin.dtau_dq;
+    k.rhs.middleCols(nv, nc) = k.Jc.topRows(nc).transpose();
+    auto rhs = k.rhs.leftCols(nv + nc);
+    pinocchio::cholesky::solve(model, pin, rhs);
+    const auto Y = k.rhs.leftCols(nv);
+    const auto MinvJt = k.rhs.middleCols(nv, nc);
     auto dvnext_dq = d.Fx.bottomLeftCorner(nv, nv);
     auto dvnext_dv = d.Fx.bottomRightCorner(nv, nv);
     dvnext_dq = Y;
     dvnext_dv.setIdentity();
     if (nc > 0) {
-      auto dl = k.dlambda.topRows(nc);
+      auto dl = k.dlambda.topLeftCorner(nc, 2 * nv);
       dl.leftCols(nv) = -k.dconstraint_dx.block(0, 0, nc, nv);
       dl.leftCols(nv).noalias() -= k.Jc.topRows(nc) * Y;
       dl.rightCols(nv) = -(1. + e) * k.Jc.topRows(nc);
       schur_solve_in_place(k, dl);
-      dvnext_dq.noalias() += k.MinvJt.leftCols(nc) * dl.leftCols(nv);
-      dvnext_dv.noalias() += k.MinvJt.leftCols(nc) * dl.rightCols(nv);
+      dvnext_dq.noalias() += MinvJt * dl.leftCols(nv);
+      dvnext_dv.noalias() += MinvJt * dl.rightCols(nv);
     }
   }
   scatter_forces(*impulses_, k, d.contacts, true, mstate_->ndx());

@@ -51,11 +51,13 @@ struct ConstraintKKTData {
   int nc = 0;                  // active rows at the last calc
   bool solved = false;         // false when the Schur complement was not positive definite
   MatrixXd Jc;                 // nc_total × nv
-  MatrixXd MinvJt;             // nv × nc_total: M⁻¹ Jcᵀ
+  MatrixXd W;                  // nv × nc_total: D^-1/2 U⁻¹ Jcᵀ with M = U D Uᵀ, so Jc M⁻¹ Jcᵀ = Wᵀ W
+  VectorXd sqrt_Dinv;          // nv
   MatrixXd schur;              // nc_total × nc_total: its lower triangle holds the Cholesky factor
   VectorXd drift, lambda;      // nc_total
   MatrixXd dconstraint_dx;     // nc_total × ndx: ∂(constraint)/∂x
-  MatrixXd rhs;                // nv × ncols: right-hand sides of the derivative solve
+  MatrixXd rhs;                // nv × ncols: right-hand sides of the derivative solve (last nc_total: Jcᵀ)
+  MatrixXd Mfactor;            // nv × nv: dense Cholesky factor of M (upper triangle), for many right-hand sides
   MatrixXd dlambda;            // nc_total × ncols
   std::vector<pinocchio::Force> fext;  // per joint (LOCAL)
 };
@@ -68,7 +70,7 @@ struct DifferentialActionDataContactFwdDynamics : public DifferentialActionData 
   VectorXd tau;
   MatrixXd dtau_du;
   ConstraintKKTData kkt;
-  VectorXd zero_nv;
+  std::vector<pinocchio::Motion> joint_dacc;          // per joint: world spatial acceleration due to a
   std::vector<FrameConstraintData> constraint_datas;  // one per contact of the set (same order)
   std::vector<ContactForceData> contacts;             // one per contact of the set (same order)
   DataCollectorMultibody multibody;

@@ -1,0 +1,476 @@
+"""Contact-constrained whole-body dynamics: free / contact forward dynamics, impulses.
+
+Derivatives against central finite differences through the state manifold; the KKT solutions against
+Python Pinocchio's own forwardDynamics / impulseDynamics; physics sanity (momentum, standing still);
+bad input → ValueError."""
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import fd
+import locomo
+from robots_for_tests import feet, load, pinocchio_model, reference
+
+FD_TOL = 1e-6  # observed max relative errors are 1e-10 … 3e-8
+
+
+@pytest.fixture(autouse=True)
+def seed():
+    np.random.seed(7)
+
+
+def costs_for(state, nu):
+    """A state and a control cost, so Lx, Lu are non-trivial."""
+    costs = locomo.CostSum(state, nu)
+    costs.add("state", locomo.ResidualState(state, state.rand(), nu), 1.0)
+    if nu:
+        costs.add("control", locomo.ResidualControl(state, np.random.randn(nu)), 0.1)
+    return costs
+
+
+def anymal_contacts(state, nu, gains=(0.0, 0.0)):
+    contacts = locomo.ContactSet(state, nu)
+    for f in feet("anymal"):
+        contacts.add(f, locomo.ContactModel3D(state, f, np.random.randn(3) * 0.3, gains, nu))
+    return contacts
+
+
+def talos_contacts(state, nu, gains=(0.0, 0.0)):
+    contacts = locomo.ContactSet(state, nu)
+    for f in feet("talos"):
+        contacts.add(f, locomo.ContactModel6D(state, f, pin.SE3.Random().homogeneous, gains, nu))
+    return contacts
+
+
+CONTACTS = {"anymal": anymal_contacts, "talos": talos_contacts}
+
+
+def contact_dynamics(name, gains=(0.0, 0.0), inactive=(), damping=0.0, costs=True):
+    robot, state, actuation = load(name)
+    contacts = CONTACTS[name](state, actuation.nu, gains)
+    for f in inactive:
+        contacts.set_active(f, False)
+    model = locomo.DifferentialActionModelContactFwdDynamics(
+        state, actuation, contacts, costs_for(state, actuation.nu) if costs else None, damping)
+    return model, state, actuation
+
+
+def stacked_forces(model, x, u):
+    data = model.createData()
+    model.calc(data, x, u)
+    return np.concatenate([c.force for c in data.contact_forces])
+
+
+def check_forces(model, state, x, u):
+    """Max relative FD errors of dλ/dx and dλ/du (all contacts stacked, inactive ones zero)."""
+    data = model.createData()
+    model.calc(data, x, u)
+    model.calcDiff(data, x, u)
+    dfdx = np.vstack([c.dforce_dx for c in data.contact_forces])
+    dfdu = np.vstack([c.dforce_du for c in data.contact_forces])
+    num_x = fd.jacobian_x(lambda xx: stacked_forces(model, xx, u), state, x)
+    num_u = fd.jacobian_u(lambda uu: stacked_forces(model, x, uu), u)
+    return fd.rel_err(dfdx, num_x), fd.rel_err(dfdu, num_u)
+
+
+# ------------------------------------------------------------------ derivatives
+@pytest.mark.parametrize("name", ["anymal", "talos"])
+def test_free_dynamics_derivatives(name):
+    robot, state, actuation = load(name)
+    model = locomo.DifferentialActionModelFreeFwdDynamics(state, actuation, costs_for(state, actuation.nu))
+    for _ in range(2):
+        x, u = state.rand(), np.random.randn(actuation.nu)
+        errors = fd.check_differential(model, x, u)
+        assert max(errors.values()) < FD_TOL, errors
+        for integrated in (locomo.IntegratedActionModelEuler(model, 1e-2), locomo.IntegratedActionModelRK4(model, 1e-2)):
+            errors = fd.check_action(integrated, x, u)
+            assert max(errors.values()) < FD_TOL, errors
+
+
+CASES = [
+    ("anymal", (0.0, 0.0), ()),
+    ("anymal", (10.0, 3.0), ()),
+    ("anymal", (0.0, 0.0), ("LF_FOOT",)),
+    ("anymal", (10.0, 3.0), ("LF_FOOT", "RH_FOOT")),
+    ("talos", (0.0, 0.0), ()),
+    ("talos", (10.0, 3.0), ()),
+    ("talos", (10.0, 3.0), ("left_sole_link",)),
+]
+
+
+@pytest.mark.parametrize("name,gains,inactive", CASES)
+def test_contact_dynamics_derivatives(name, gains, inactive):
+    model, state, actuation = contact_dynamics(name, gains, inactive)
+    x, u = state.rand(), np.random.randn(actuation.nu)
+    errors = fd.check_differential(model, x, u)
+    assert max(errors.values()) < FD_TOL, errors
+    ex, eu = check_forces(model, state, x, u)
+    assert ex < FD_TOL and eu < FD_TOL, (ex, eu)
+    for integrated in (locomo.IntegratedActionModelEuler(model, 1e-2), locomo.IntegratedActionModelRK4(model, 1e-2)):
+        errors = fd.check_action(integrated, x, u)
+        assert max(errors.values()) < FD_TOL, (type(integrated).__name__, errors)
+
+
+def test_contact_switching_on_the_same_data():
+    """set_active takes effect at the next calc; inactive contacts report zero force."""
+    model, state, actuation = contact_dynamics("anymal")
+    data = model.createData()
+    x, u = state.rand(), np.random.randn(actuation.nu)
+    model.calc(data, x, u)
+    assert data.nc == 12
+    model.contacts.set_active("RF_FOOT", False)
+    model.calc(data, x, u)
+    model.calcDiff(data, x, u)
+    assert data.nc == 9 and model.contacts.nc == 9
+    assert model.contacts.active_names == ["LF_FOOT", "LH_FOOT", "RH_FOOT"]
+    rf = data.contact_force("RF_FOOT")
+    assert not rf.active and np.all(rf.force == 0) and np.all(rf.dforce_dx == 0)
+    assert np.abs(data.contact_force("LF_FOOT").force).max() > 1e-3
+    errors = fd.check_differential(model, x, u)
+    assert max(errors.values()) < FD_TOL, errors
+    # all off: the free dynamics
+    for f in feet("anymal"):
+        model.contacts.set_active(f, False)
+    free = locomo.DifferentialActionModelFreeFwdDynamics(state, actuation)
+    df = free.createData()
+    model.calc(data, x, u)
+    free.calc(df, x, u)
+    assert data.nc == 0
+    np.testing.assert_allclose(data.xout, df.xout, atol=1e-8)
+
+
+def test_damped_contact_dynamics_derivatives():
+    """With damping ρ the model solves Jc a + a0 + ρ λ = 0 and its derivatives are exact."""
+    model, state, actuation = contact_dynamics("talos", (5.0, 1.0), damping=1e-2)
+    x, u = state.rand(), np.random.randn(actuation.nu)
+    errors = fd.check_differential(model, x, u)
+    assert max(errors.values()) < FD_TOL, errors
+    ex, eu = check_forces(model, state, x, u)
+    assert ex < FD_TOL and eu < FD_TOL
+    data = model.createData()
+    model.calc(data, x, u)
+    np.testing.assert_allclose(data.Jc @ data.xout + data.drift + 1e-2 * data.forces, 0.0, atol=1e-9)
+
+
+def test_rank_deficient_contacts_need_damping():
+    """Two 6D contacts on the same foot: Jc is rank deficient. Undamped → NaN (solved False, so solvers
+    stop on non-finite values); damped → finite forces that split the load evenly."""
+    robot, state, actuation = load("talos")
+    x = state.zero()
+    x[: state.nq] = robot.reference_configuration("half_sitting")
+    u = np.zeros(actuation.nu)
+    for damping, finite in ((0.0, False), (1e-6, True)):
+        contacts = locomo.ContactSet(state, actuation.nu)
+        contacts.add("a", locomo.ContactModel6D(state, "left_sole_link"))
+        contacts.add("b", locomo.ContactModel6D(state, "left_sole_link"))
+        model = locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts, None, damping)
+        data = model.createData()
+        model.calc(data, x, u)
+        model.calcDiff(data, x, u)
+        assert data.solved == finite
+        assert np.all(np.isfinite(data.xout)) == finite
+        if finite:
+            np.testing.assert_allclose(data.contact_force("a").force, data.contact_force("b").force, atol=1e-6)
+
+
+# ------------------------------------------------------------------ against Pinocchio
+def pinocchio_constraint(pmodel, pdata, frames, sixd, q, v):
+    """Jc (LOCAL) and the drift γ = J̇c v (classical linear for 3D, spatial for 6D) from Python Pinocchio."""
+    pin.forwardKinematics(pmodel, pdata, q, v, np.zeros(pmodel.nv))
+    pin.computeJointJacobians(pmodel, pdata, q)
+    pin.updateFramePlacements(pmodel, pdata)
+    J, gamma = [], []
+    for f in frames:
+        fid = pmodel.getFrameId(f)
+        Jf = pin.getFrameJacobian(pmodel, pdata, fid, pin.LOCAL)
+        if sixd:
+            J.append(Jf)
+            gamma.append(pin.getFrameAcceleration(pmodel, pdata, fid, pin.LOCAL).vector)
+        else:
+            J.append(Jf[:3])
+            gamma.append(pin.getFrameClassicalAcceleration(pmodel, pdata, fid, pin.LOCAL).linear)
+    return np.vstack(J), np.concatenate(gamma)
+
+
+@pytest.mark.parametrize("name,damping", [("anymal", 0.0), ("talos", 0.0), ("talos", 1e-3)])
+def test_contact_dynamics_matches_pinocchio(name, damping):
+    model, state, actuation = contact_dynamics(name, damping=damping, costs=False)
+    pmodel = pinocchio_model(name)
+    pdata = pmodel.createData()
+    sixd = name == "talos"
+    for _ in range(3):
+        x, u = state.rand(), np.random.randn(actuation.nu) * 10
+        q, v = x[: state.nq], x[state.nq:]
+        data = model.createData()
+        model.calc(data, x, u)
+        J, gamma = pinocchio_constraint(pmodel, pdata, feet(name), sixd, q, v)
+        np.testing.assert_allclose(data.Jc, J, atol=1e-10)
+        np.testing.assert_allclose(data.drift, gamma, atol=1e-9)
+        tau = actuation.selection @ u
+        a_ref = pin.forwardDynamics(pmodel, pdata, q, v, tau, J, gamma, damping)
+        scale = max(1.0, np.abs(a_ref).max())
+        assert np.abs(data.xout - a_ref).max() / scale < 1e-9
+        np.testing.assert_allclose(data.forces, pdata.lambda_c, rtol=1e-8, atol=1e-8)
+        if damping == 0.0:
+            # the constraint holds: Jc a + J̇c v = 0, checked with Pinocchio's kinematics at (q, v, a)
+            pin.forwardKinematics(pmodel, pdata, q, v, data.xout)
+            for f in feet(name):
+                fid = pmodel.getFrameId(f)
+                if sixd:
+                    acc = pin.getFrameAcceleration(pmodel, pdata, fid, pin.LOCAL).vector
+                else:
+                    acc = pin.getFrameClassicalAcceleration(pmodel, pdata, fid, pin.LOCAL).linear
+                assert np.abs(acc).max() < 1e-9, (f, acc)
+
+
+def test_baumgarte_terms_match_their_definition():
+    """a0 = J̇v + kp·error + kd·velocity: 3D error oRfᵀ(p − p_ref), 6D error log6(ref⁻¹ oMf)."""
+    kp, kd = 7.0, 2.0
+    for name, sixd in (("anymal", False), ("talos", True)):
+        robot, state, actuation = load(name)
+        pmodel = pinocchio_model(name)
+        pdata = pmodel.createData()
+        frame = feet(name)[0]
+        fid = pmodel.getFrameId(frame)
+        ref = pin.SE3.Random()
+        if sixd:
+            contact = locomo.ContactModel6D(state, frame, ref.homogeneous, [kp, kd])
+        else:
+            contact = locomo.ContactModel3D(state, frame, ref.translation, [kp, kd])
+        contacts = locomo.ContactSet(state, actuation.nu)
+        contacts.add(frame, contact)
+        model = locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts)
+        data = model.createData()
+        x = state.rand()
+        q, v = x[: state.nq], x[state.nq:]
+        model.calc(data, x, np.zeros(actuation.nu))
+        J, gamma = pinocchio_constraint(pmodel, pdata, [frame], sixd, q, v)
+        oMf = pdata.oMf[fid]
+        vel = pin.getFrameVelocity(pmodel, pdata, fid, pin.LOCAL)
+        if sixd:
+            expected = gamma + kp * pin.log6(ref.actInv(oMf)).vector + kd * vel.vector
+        else:
+            expected = gamma + kp * oMf.rotation.T @ (oMf.translation - ref.translation) + kd * vel.linear
+        np.testing.assert_allclose(data.drift, expected, atol=1e-9)
+        assert contact.gains.tolist() == [kp, kd]
+
+
+# ------------------------------------------------------------------ impulses
+def impulse_model(name, restitution=0.0, damping=0.0, costs=True):
+    robot, state, actuation = load(name)
+    impulses = locomo.ImpulseSet(state)
+    for f in feet(name):
+        impulses.add(f, locomo.ImpulseModel6D(state, f) if name == "talos" else locomo.ImpulseModel3D(state, f))
+    return locomo.ActionModelImpulseFwdDynamics(state, impulses, costs_for(state, 0) if costs else None,
+                                                restitution, damping), state
+
+
+def impulse_next(model, x):
+    data = model.createData()
+    model.calc(data, x)
+    return data.xnext.copy(), np.concatenate([c.force for c in data.contact_forces]), data.cost
+
+
+@pytest.mark.parametrize("name,restitution", [("anymal", 0.0), ("anymal", 0.5), ("talos", 0.0), ("talos", 0.3)])
+def test_impulse_dynamics_derivatives(name, restitution):
+    model, state = impulse_model(name, restitution)
+    x = state.rand()
+    data = model.createData()
+    model.calc(data, x, np.zeros(0))
+    model.calcDiff(data, x, np.zeros(0))
+    Fx = fd.jacobian_x(lambda xx: impulse_next(model, xx)[0], state, x, out_state=state)
+    dimp = fd.jacobian_x(lambda xx: impulse_next(model, xx)[1], state, x)
+    Lx = fd.jacobian_x(lambda xx: impulse_next(model, xx)[2], state, x).ravel()
+    errors = {
+        "Fx": fd.rel_err(data.Fx, Fx),
+        "impulse": fd.rel_err(np.vstack([c.dforce_dx for c in data.contact_forces]), dimp),
+        "Lx": fd.rel_err(data.Lx, Lx),
+    }
+    assert max(errors.values()) < FD_TOL, errors
+    assert data.Fu.shape == (state.ndx, 0)
+    # terminal calc is the same node without control
+    dt = model.createData()
+    model.calc(dt, x)
+    np.testing.assert_allclose(dt.xnext, data.xnext)
+
+
+@pytest.mark.parametrize("name,restitution", [("anymal", 0.0), ("talos", 0.4)])
+def test_impulse_dynamics_matches_pinocchio(name, restitution):
+    model, state = impulse_model(name, restitution, costs=False)
+    pmodel = pinocchio_model(name)
+    pdata = pmodel.createData()
+    x = state.rand()
+    q, v = x[: state.nq], x[state.nq:]
+    data = model.createData()
+    model.calc(data, x)
+    J, _ = pinocchio_constraint(pmodel, pdata, feet(name), name == "talos", q, v)
+    v_after = pin.impulseDynamics(pmodel, pdata, q, v, J, restitution, 0.0)
+    np.testing.assert_allclose(data.xnext[: state.nq], q)
+    np.testing.assert_allclose(data.xnext[state.nq:], v_after, atol=1e-9)
+    np.testing.assert_allclose(data.impulses, pdata.impulse_c, rtol=1e-8, atol=1e-9)
+    # the velocity jump: Jc v⁺ = −e Jc v⁻
+    np.testing.assert_allclose(J @ data.xnext[state.nq:], -restitution * J @ v, atol=1e-9)
+
+
+def test_impulse_node_in_a_shooting_problem():
+    """An impulse node (nu = 0) between contact nodes: calc, calcDiff and an FDDP solve run."""
+    robot, state, actuation = load("anymal")
+    x0 = state.zero()
+    x0[: state.nq] = robot.reference_configuration("standing")
+    def node(contact_feet):
+        contacts = locomo.ContactSet(state, actuation.nu)
+        for f in contact_feet:
+            contacts.add(f, locomo.ContactModel3D(state, f))
+        costs = locomo.CostSum(state, actuation.nu)
+        costs.add("state", locomo.ResidualState(state, x0, actuation.nu), 1.0)
+        costs.add("control", locomo.ResidualControl(state, np.zeros(actuation.nu)), 1e-3)
+        dam = locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts, costs)
+        return locomo.IntegratedActionModelEuler(dam, 1e-2)
+    impulses = locomo.ImpulseSet(state)
+    impulses.add("LF_FOOT", locomo.ImpulseModel3D(state, "LF_FOOT"))
+    impulse_costs = locomo.CostSum(state, 0)
+    impulse_costs.add("state", locomo.ResidualState(state, x0, 0), 1.0)
+    impulse = locomo.ActionModelImpulseFwdDynamics(state, impulses, impulse_costs)
+    three = feet("anymal")[1:]
+    running = [node(three)] * 5 + [impulse] + [node(feet("anymal"))] * 5
+    problem = locomo.ShootingProblem(x0, running, node(feet("anymal")))
+    us = problem.quasi_static([x0] * len(running))
+    xs = problem.rollout(us)
+    assert all(np.all(np.isfinite(x)) for x in xs)
+    solver = locomo.SolverFDDP(problem)
+    solver.solve(xs, us, 20)
+    assert np.isfinite(solver.cost)
+
+
+# ------------------------------------------------------------------ physics
+def test_free_fall_conserves_centroidal_angular_momentum():
+    """Zero torques, no contacts: the angular momentum about the CoM is constant (gravity acts at the
+    CoM) and the linear momentum changes by m g t. RK4 with small steps."""
+    robot, state, actuation = load("anymal")  # no rotor inertia in this model
+    pmodel = pinocchio_model("anymal")
+    pdata = pmodel.createData()
+    model = locomo.IntegratedActionModelRK4(locomo.DifferentialActionModelFreeFwdDynamics(state, actuation), 1e-3)
+    data = model.createData()
+    x = state.rand()
+    u = np.zeros(actuation.nu)
+
+    def momentum(xx):
+        return pin.computeCentroidalMomentum(pmodel, pdata, xx[: state.nq], xx[state.nq:]).copy()
+
+    h0 = momentum(x)
+    for _ in range(200):
+        model.calc(data, x, u)
+        x = data.xnext.copy()
+    h = momentum(x)
+    assert np.abs(h.angular - h0.angular).max() < 1e-6 * max(1.0, np.abs(h0.angular).max())
+    np.testing.assert_allclose(h.linear - h0.linear, robot.mass * pmodel.gravity.linear * 0.2, atol=1e-6)
+
+
+def test_anymal_standing_quasi_static_stays_still():
+    model, state, actuation = contact_dynamics("anymal", costs=False)
+    robot = state.robot
+    x = state.zero()
+    x[: state.nq] = robot.reference_configuration("standing")
+    integrated = locomo.IntegratedActionModelEuler(model, 1e-2)
+    u = integrated.quasi_static(integrated.createData(), x)
+    data = model.createData()
+    model.calc(data, x, u)
+    assert np.abs(data.xout).max() < 1e-6
+    # the feet carry the weight: Σ world-frame forces = m g (upwards)
+    pmodel = pinocchio_model("anymal")
+    pdata = pmodel.createData()
+    pin.framesForwardKinematics(pmodel, pdata, x[: state.nq])
+    total = sum(pdata.oMf[pmodel.getFrameId(c.name)].rotation @ c.force for c in data.contact_forces)
+    np.testing.assert_allclose(total, [0.0, 0.0, robot.mass * 9.81], atol=1e-5)
+    # and it stays still when integrated
+    idata = integrated.createData()
+    xt = x.copy()
+    for _ in range(20):
+        integrated.calc(idata, xt, u)
+        xt = idata.xnext.copy()
+    assert np.abs(state.diff(x, xt)).max() < 1e-8
+
+
+# ------------------------------------------------------------------ API and bad input
+def test_contact_set_api():
+    robot, state, actuation = load("anymal")
+    contacts = anymal_contacts(state, actuation.nu)
+    assert contacts.names == feet("anymal") and len(contacts) == 4
+    assert contacts.nc == 12 and contacts.nc_total == 12
+    contacts.set_active("LH_FOOT", False)
+    assert contacts.nc == 9 and not contacts.is_active("LH_FOOT") and "LH_FOOT" in contacts
+    contacts.remove("LH_FOOT")
+    assert contacts.names == ["LF_FOOT", "RF_FOOT", "RH_FOOT"]
+    assert contacts["LF_FOOT"].frame_name == "LF_FOOT" and contacts["LF_FOOT"].dimension == 3
+    model = locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts)
+    assert contacts.frozen
+    with pytest.raises(ValueError, match="used by a dynamics model"):
+        contacts.add("LH_FOOT", locomo.ContactModel3D(state, "LH_FOOT"))
+    contacts.set_active("LF_FOOT", False)  # still allowed
+    assert model.contacts.active_names == ["RF_FOOT", "RH_FOOT"]
+    c6 = locomo.ContactModel6D(state, "LF_FOOT", np.eye(4), [1.0, 2.0])
+    np.testing.assert_allclose(c6.reference, np.eye(4))
+    assert c6.dimension == 6
+
+
+def test_bad_input():
+    robot, state, actuation = load("anymal")
+    nu = actuation.nu
+    with pytest.raises(ValueError, match="unknown frame 'LF_FOOOT'.*LF_FOOT"):
+        locomo.ContactModel3D(state, "LF_FOOOT")
+    with pytest.raises(ValueError, match="unknown frame"):
+        locomo.ImpulseModel3D(state, "nope")
+    with pytest.raises(ValueError, match="gains"):
+        locomo.ContactModel3D(state, "LF_FOOT", np.zeros(3), [-1.0, 0.0])
+    with pytest.raises(ValueError, match="gains"):
+        locomo.ContactModel3D(state, "LF_FOOT", np.zeros(3), [float("nan"), 0.0])
+    with pytest.raises(ValueError, match=r"gains \[kp, kd\] has size 3, expected 2"):
+        locomo.ContactModel3D(state, "LF_FOOT", np.zeros(3), [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="reference position has size 2"):
+        locomo.ContactModel3D(state, "LF_FOOT", [0.0, 0.0])
+    with pytest.raises(ValueError, match="NaN"):
+        locomo.ContactModel3D(state, "LF_FOOT", [0.0, float("nan"), 0.0])
+    with pytest.raises(ValueError, match="4×4"):
+        locomo.ContactModel6D(state, "LF_FOOT", np.eye(3))
+    with pytest.raises(ValueError, match="rotation"):
+        locomo.ContactModel6D(state, "LF_FOOT", 2 * np.eye(4))
+    contacts = locomo.ContactSet(state, nu)
+    contacts.add("LF", locomo.ContactModel3D(state, "LF_FOOT"))
+    with pytest.raises(ValueError, match="duplicate contact name 'LF'; contacts: LF"):
+        contacts.add("LF", locomo.ContactModel3D(state, "RF_FOOT"))
+    with pytest.raises(ValueError, match="unknown contact 'RF'"):
+        contacts.set_active("RF", False)
+    with pytest.raises(ValueError, match="unknown contact 'XX'.*contacts: LF"):
+        contacts.remove("XX")
+    with pytest.raises(ValueError, match="nu 3, expected 12"):
+        contacts.add("RF", locomo.ContactModel3D(state, "RF_FOOT", nu=3))
+    with pytest.raises(ValueError, match="damping"):
+        locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts, None, -1.0)
+    with pytest.raises(ValueError, match="contact set nu"):
+        locomo.DifferentialActionModelContactFwdDynamics(state, actuation, locomo.ContactSet(state, 3))
+    impulses = locomo.ImpulseSet(state)
+    impulses.add("LF", locomo.ImpulseModel3D(state, "LF_FOOT"))
+    with pytest.raises(ValueError, match="restitution"):
+        locomo.ActionModelImpulseFwdDynamics(state, impulses, None, 1.5)
+    with pytest.raises(ValueError, match="damping"):
+        locomo.ActionModelImpulseFwdDynamics(state, impulses, None, 0.0, float("nan"))
+    with pytest.raises(ValueError, match="costs nu"):
+        locomo.ActionModelImpulseFwdDynamics(state, impulses, locomo.CostSum(state, nu))
+    # another robot's contact
+    _, talos_state, _ = load("talos")
+    with pytest.raises(ValueError, match="another robot"):
+        contacts.add("T", locomo.ContactModel6D(talos_state, "left_sole_link"))
+    # wrong sizes and NaN at calc
+    model = locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts)
+    data = model.createData()
+    with pytest.raises(ValueError, match="u has size 3, expected 12"):
+        model.calc(data, state.rand(), np.zeros(3))
+    with pytest.raises(ValueError, match="x has size"):
+        model.calc(data, np.zeros(5), np.zeros(nu))
+    x = state.rand()
+    x[3] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        model.calc(data, x, np.zeros(nu))
+    imodel = locomo.ActionModelImpulseFwdDynamics(state, impulses)
+    with pytest.raises(ValueError, match="u has size 2, expected 0"):
+        imodel.calc(imodel.createData(), state.rand(), np.zeros(2))
