@@ -86,8 +86,11 @@ ActivationWeightedQuadraticBarrier::ActivationWeightedQuadraticBarrier(const Vec
   if ((w.array() < 0.).any() || !w.allFinite()) throw std::invalid_argument("weights must be finite and ≥ 0");
 }
 void ActivationWeightedQuadraticBarrier::calc(ActivationData& d, const VecRef& r) const {
-  const auto viol = ((r - lb_).cwiseMin(0.) + (r - ub_).cwiseMax(0.)).eval();
-  d.a = 0.5 * viol.dot(weights_.cwiseProduct(viol));
+  d.a = 0.;
+  for (int i = 0; i < nr_; ++i) {
+    const double viol = std::min(r[i] - lb_[i], 0.) + std::max(r[i] - ub_[i], 0.);
+    d.a += 0.5 * weights_[i] * viol * viol;
+  }
 }
 void ActivationWeightedQuadraticBarrier::calcDiff(ActivationData& d, const VecRef& r) const {
   for (int i = 0; i < nr_; ++i) {
