@@ -147,6 +147,9 @@ void bind_multibody_dynamics(nb::module_& m) {
   nb::class_<DifferentialActionDataFreeFwdDynamics, DifferentialActionData>(m, "DifferentialActionDataFreeFwdDynamics")
       .def_ro("tau", &DifferentialActionDataFreeFwdDynamics::tau)
       .def_prop_ro("com", [](const DifferentialActionDataFreeFwdDynamics& d) { return VectorXd(d.pinocchio.com[0]); })
+      .def_prop_ro("vcom", [](const DifferentialActionDataFreeFwdDynamics& d) { return VectorXd(d.pinocchio.vcom[0]); })
+      .def_prop_ro("acom", [](const DifferentialActionDataFreeFwdDynamics& d) { return VectorXd(d.pinocchio.acom[0]); },
+                   "CoM acceleration (from the joint accelerations left for the residuals)")
       .def_prop_ro("Minv", [](const DifferentialActionDataFreeFwdDynamics& d) { return MatrixXd(d.pinocchio.Minv); },
                    "M⁻¹ (after calcDiff)")
       .def_prop_ro("contact_forces", [](const DifferentialActionDataFreeFwdDynamics&) {
@@ -165,6 +168,9 @@ void bind_multibody_dynamics(nb::module_& m) {
       .def_ro("tau", &DifferentialActionDataContactFwdDynamics::tau)
       .def_prop_ro("com",
                    [](const DifferentialActionDataContactFwdDynamics& d) { return VectorXd(d.pinocchio.com[0]); })
+      .def_prop_ro("vcom", [](const DifferentialActionDataContactFwdDynamics& d) { return VectorXd(d.pinocchio.vcom[0]); })
+      .def_prop_ro("acom", [](const DifferentialActionDataContactFwdDynamics& d) { return VectorXd(d.pinocchio.acom[0]); },
+                   "CoM acceleration (from the joint accelerations left for the residuals)")
       .def_prop_ro("nc", [](const DifferentialActionDataContactFwdDynamics& d) { return d.kkt.nc; },
                    "Rows of the active contacts at the last calc")
       .def_prop_ro("Jc", [](const DifferentialActionDataContactFwdDynamics& d) { return active_jacobian(d.kkt); },
@@ -192,6 +198,9 @@ void bind_multibody_dynamics(nb::module_& m) {
   // ------------------------------------------------------------ impulse dynamics
   nb::class_<ActionDataImpulseFwdDynamics, ActionData>(m, "ActionDataImpulseFwdDynamics")
       .def_prop_ro("com", [](const ActionDataImpulseFwdDynamics& d) { return VectorXd(d.pinocchio.com[0]); })
+      .def_prop_ro("vcom", [](const ActionDataImpulseFwdDynamics& d) { return VectorXd(d.pinocchio.vcom[0]); })
+      .def_prop_ro("acom", [](const ActionDataImpulseFwdDynamics& d) { return VectorXd(d.pinocchio.acom[0]); },
+                   "CoM acceleration (from the joint accelerations left for the residuals)")
       .def_prop_ro("nc", [](const ActionDataImpulseFwdDynamics& d) { return d.kkt.nc; })
       .def_prop_ro("Jc", [](const ActionDataImpulseFwdDynamics& d) { return active_jacobian(d.kkt); })
       .def_prop_ro("impulses", [](const ActionDataImpulseFwdDynamics& d) { return active_lambda(d.kkt); },

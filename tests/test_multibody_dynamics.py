@@ -255,6 +255,88 @@ def test_baumgarte_terms_match_their_definition():
         assert contact.gains.tolist() == [kp, kd]
 
 
+def test_shared_kinematics_for_the_residuals():
+    """The Pinocchio data left for the residuals describe (q, v, a): CoM position, velocity and
+    acceleration equal Pinocchio's at the model's own acceleration (free, contact, impulse at a = 0)."""
+    robot, state, actuation = load("talos")
+    pmodel = pinocchio_model("talos")
+    pdata = pmodel.createData()
+    contact, _, _ = contact_dynamics("talos", (3.0, 1.0), costs=False)
+    free = locomo.DifferentialActionModelFreeFwdDynamics(state, actuation)
+    impulse, _ = impulse_model("talos", costs=False)
+    x, u = state.rand(), np.random.randn(actuation.nu)
+    q, v = x[: state.nq], x[state.nq:]
+    for model in (free, contact, impulse):
+        data = model.createData()
+        if model is impulse:
+            model.calc(data, x)
+            a = np.zeros(state.nv)
+        else:
+            model.calc(data, x, u)
+            a = data.xout
+        pin.centerOfMass(pmodel, pdata, q, v, a)
+        np.testing.assert_allclose(data.com, pdata.com[0], atol=1e-10)
+        np.testing.assert_allclose(data.vcom, pdata.vcom[0], atol=1e-10)
+        np.testing.assert_allclose(data.acom, pdata.acom[0], atol=1e-9)
+        model.calcDiff(data, x, u) if model is not impulse else model.calcDiff(data, x)
+        np.testing.assert_allclose(data.com, pdata.com[0], atol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["anymal", "talos"])
+def test_same_as_crocoddyl(name):
+    """Same formulation as Crocoddyl's ContactModel3D/6D (LOCAL, Baumgarte gains) with
+    DifferentialActionModelContactFwdDynamics, and its ActionModelImpulseFwdDynamics."""
+    crocoddyl = pytest.importorskip("crocoddyl")
+    robot, state, actuation = load(name)
+    pmodel = pinocchio_model(name)
+    cstate = crocoddyl.StateMultibody(pmodel)
+    cactuation = crocoddyl.ActuationModelFloatingBase(cstate)
+    ccontacts = crocoddyl.ContactModelMultiple(cstate, cactuation.nu)
+    cimpulses = crocoddyl.ImpulseModelMultiple(cstate)
+    contacts = locomo.ContactSet(state, actuation.nu)
+    impulses = locomo.ImpulseSet(state)
+    gains = np.array([8.0, 2.5])
+    for f in feet(name):
+        fid = pmodel.getFrameId(f)
+        if name == "talos":
+            ref = pin.SE3.Random()
+            ccontacts.addContact(f, crocoddyl.ContactModel6D(cstate, fid, ref, pin.LOCAL, cactuation.nu, gains))
+            contacts.add(f, locomo.ContactModel6D(state, f, ref.homogeneous, gains))
+            cimpulses.addImpulse(f, crocoddyl.ImpulseModel6D(cstate, fid, pin.LOCAL))
+            impulses.add(f, locomo.ImpulseModel6D(state, f))
+        else:
+            ref = np.random.randn(3)
+            ccontacts.addContact(f, crocoddyl.ContactModel3D(cstate, fid, ref, pin.LOCAL, cactuation.nu, gains))
+            contacts.add(f, locomo.ContactModel3D(state, f, ref, gains))
+            cimpulses.addImpulse(f, crocoddyl.ImpulseModel3D(cstate, fid, pin.LOCAL))
+            impulses.add(f, locomo.ImpulseModel3D(state, f))
+    cmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
+        cstate, cactuation, ccontacts, crocoddyl.CostModelSum(cstate, cactuation.nu))
+    model = locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts)
+    x, u = state.rand(), np.random.randn(actuation.nu)
+    cdata, data = cmodel.createData(), model.createData()
+    for m, d in ((cmodel, cdata), (model, data)):
+        m.calc(d, x, u)
+        m.calcDiff(d, x, u)
+    np.testing.assert_allclose(data.xout, cdata.xout, atol=1e-9)
+    np.testing.assert_allclose(data.Fx, cdata.Fx, atol=1e-9 * np.abs(cdata.Fx).max())
+    np.testing.assert_allclose(data.Fu, cdata.Fu, atol=1e-9 * np.abs(cdata.Fu).max())
+    dim = 6 if name == "talos" else 3
+    cforces = np.concatenate([cdata.multibody.contacts.contacts[f].f.vector[:dim] for f in feet(name)])
+    np.testing.assert_allclose(data.forces, cforces, atol=1e-9)
+
+    cimpulse = crocoddyl.ActionModelImpulseFwdDynamics(cstate, cimpulses, crocoddyl.CostModelSum(cstate, 0),
+                                                       0.0, 0.0, True)
+    impulse = locomo.ActionModelImpulseFwdDynamics(state, impulses)
+    cidata, idata = cimpulse.createData(), impulse.createData()
+    cimpulse.calc(cidata, x, np.zeros(0))
+    cimpulse.calcDiff(cidata, x, np.zeros(0))
+    impulse.calc(idata, x)
+    impulse.calcDiff(idata, x)
+    np.testing.assert_allclose(idata.xnext, cidata.xnext, atol=1e-10)
+    np.testing.assert_allclose(idata.Fx, cidata.Fx, atol=1e-9 * np.abs(cidata.Fx).max())
+
+
 # ------------------------------------------------------------------ impulses
 def impulse_model(name, restitution=0.0, damping=0.0, costs=True):
     robot, state, actuation = load(name)
