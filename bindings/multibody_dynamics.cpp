@@ -97,7 +97,9 @@ void bind_multibody_dynamics(nb::module_& m) {
         .def_ro("active", &ContactForceData::active)
         .def_ro("force", &ContactForceData::force, "Force (3D) or wrench [f; τ] (6D) in the contact frame")
         .def_ro("dforce_dx", &ContactForceData::dforce_dx)
-        .def_ro("dforce_du", &ContactForceData::dforce_du);
+        .def_ro("dforce_du", &ContactForceData::dforce_du)
+        .def_prop_ro("reference_frame",
+                     [](const ContactForceData& c) { return contact_reference_frame_name(c.reference_frame); });
   }
 
   // ------------------------------------------------------------ contacts and impulses
@@ -107,26 +109,34 @@ void bind_multibody_dynamics(nb::module_& m) {
       .def_prop_ro("frame_id", [](const FrameConstraintModel& c) { return std::size_t(c.frame_id()); })
       .def_prop_ro("joint_id", [](const FrameConstraintModel& c) { return std::size_t(c.joint_id()); })
       .def_prop_ro("dimension", &FrameConstraintModel::dimension)
-      .def_prop_ro("nu", &FrameConstraintModel::nu);
+      .def_prop_ro("nu", &FrameConstraintModel::nu)
+      .def_prop_ro("reference_frame", [](const FrameConstraintModel& c) {
+        return contact_reference_frame_name(c.reference_frame());
+      }, "'local' (contact frame) or 'world_aligned' (contact point, world axes): rows of Jc and the force");
   nb::class_<ContactModel, FrameConstraintModel>(m, "ContactModel")
       .def_prop_ro("gains", [](const ContactModel& c) { return VectorXd(c.gains()); });
   nb::class_<ContactModel3D, ContactModel>(m, "ContactModel3D")
       .def("__init__",
            [](ContactModel3D* self, std::shared_ptr<StateMultibody> state, const std::string& frame,
-              const std::vector<double>& reference, const std::vector<double>& gains, int nu) {
-             new (self) ContactModel3D(std::move(state), frame, to_position(reference), to_gains(gains), nu);
+              const std::vector<double>& reference, const std::vector<double>& gains, int nu,
+              const std::string& reference_frame) {
+             new (self) ContactModel3D(std::move(state), frame, to_position(reference), to_gains(gains), nu,
+                                       contact_reference_frame(reference_frame));
            },
-           "state"_a, "frame"_a, "reference"_a = std::vector<double>{0., 0., 0.}, "gains"_a = std::vector<double>{0., 0.}, "nu"_a = -1,
+           "state"_a, "frame"_a, "reference"_a = std::vector<double>{0., 0., 0.},
+           "gains"_a = std::vector<double>{0., 0.}, "nu"_a = -1, "reference_frame"_a = "local",
            "Point contact on `frame`; reference: world position for the Baumgarte term kp·oRfᵀ(p − reference)")
       .def_prop_ro("reference", [](const ContactModel3D& c) { return VectorXd(c.reference()); });
   nb::class_<ContactModel6D, ContactModel>(m, "ContactModel6D")
       .def("__init__",
            [](ContactModel6D* self, std::shared_ptr<StateMultibody> state, const std::string& frame,
-              const MatRef& reference, const std::vector<double>& gains, int nu) {
-             new (self) ContactModel6D(std::move(state), frame, to_placement(reference), to_gains(gains), nu);
+              const MatRef& reference, const std::vector<double>& gains, int nu,
+              const std::string& reference_frame) {
+             new (self) ContactModel6D(std::move(state), frame, to_placement(reference), to_gains(gains), nu,
+                                       contact_reference_frame(reference_frame));
            },
            "state"_a, "frame"_a, "reference"_a = MatrixXd::Identity(4, 4), "gains"_a = std::vector<double>{0., 0.},
-           "nu"_a = -1,
+           "nu"_a = -1, "reference_frame"_a = "local",
            "Surface contact on `frame`; reference: 4×4 world placement for the Baumgarte term kp·log6(ref⁻¹ oMf)")
       .def_prop_ro("reference", [](const ContactModel6D& c) { return MatrixXd(c.reference().toHomogeneousMatrix()); });
 
@@ -136,9 +146,19 @@ void bind_multibody_dynamics(nb::module_& m) {
 
   nb::class_<ImpulseModel, FrameConstraintModel>(m, "ImpulseModel");
   nb::class_<ImpulseModel3D, ImpulseModel>(m, "ImpulseModel3D")
-      .def(nb::init<std::shared_ptr<StateMultibody>, const std::string&>(), "state"_a, "frame"_a);
+      .def("__init__",
+           [](ImpulseModel3D* self, std::shared_ptr<StateMultibody> state, const std::string& frame,
+              const std::string& reference_frame) {
+             new (self) ImpulseModel3D(std::move(state), frame, contact_reference_frame(reference_frame));
+           },
+           "state"_a, "frame"_a, "reference_frame"_a = "local");
   nb::class_<ImpulseModel6D, ImpulseModel>(m, "ImpulseModel6D")
-      .def(nb::init<std::shared_ptr<StateMultibody>, const std::string&>(), "state"_a, "frame"_a);
+      .def("__init__",
+           [](ImpulseModel6D* self, std::shared_ptr<StateMultibody> state, const std::string& frame,
+              const std::string& reference_frame) {
+             new (self) ImpulseModel6D(std::move(state), frame, contact_reference_frame(reference_frame));
+           },
+           "state"_a, "frame"_a, "reference_frame"_a = "local");
   nb::class_<ImpulseSet> impulse_set(m, "ImpulseSet");
   impulse_set.def(nb::init<std::shared_ptr<StateMultibody>>(), "state"_a);
   bind_set_methods<ImpulseSet>(impulse_set);

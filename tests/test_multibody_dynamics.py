@@ -28,26 +28,26 @@ def costs_for(state, nu):
     return costs
 
 
-def anymal_contacts(state, nu, gains=(0.0, 0.0)):
+def anymal_contacts(state, nu, gains=(0.0, 0.0), frame="local"):
     contacts = locomo.ContactSet(state, nu)
     for f in feet("anymal"):
-        contacts.add(f, locomo.ContactModel3D(state, f, np.random.randn(3) * 0.3, gains, nu))
+        contacts.add(f, locomo.ContactModel3D(state, f, np.random.randn(3) * 0.3, gains, nu, reference_frame=frame))
     return contacts
 
 
-def talos_contacts(state, nu, gains=(0.0, 0.0)):
+def talos_contacts(state, nu, gains=(0.0, 0.0), frame="local"):
     contacts = locomo.ContactSet(state, nu)
     for f in feet("talos"):
-        contacts.add(f, locomo.ContactModel6D(state, f, pin.SE3.Random().homogeneous, gains, nu))
+        contacts.add(f, locomo.ContactModel6D(state, f, pin.SE3.Random().homogeneous, gains, nu, reference_frame=frame))
     return contacts
 
 
 CONTACTS = {"anymal": anymal_contacts, "talos": talos_contacts}
 
 
-def contact_dynamics(name, gains=(0.0, 0.0), inactive=(), damping=0.0, costs=True):
+def contact_dynamics(name, gains=(0.0, 0.0), inactive=(), damping=0.0, costs=True, frame="local"):
     robot, state, actuation = load(name)
-    contacts = CONTACTS[name](state, actuation.nu, gains)
+    contacts = CONTACTS[name](state, actuation.nu, gains, frame)
     for f in inactive:
         contacts.set_active(f, False)
     model = locomo.DifferentialActionModelContactFwdDynamics(
@@ -98,9 +98,10 @@ CASES = [
 ]
 
 
+@pytest.mark.parametrize("frame", ["local", "world_aligned"])
 @pytest.mark.parametrize("name,gains,inactive", CASES)
-def test_contact_dynamics_derivatives(name, gains, inactive):
-    model, state, actuation = contact_dynamics(name, gains, inactive)
+def test_contact_dynamics_derivatives(name, gains, inactive, frame):
+    model, state, actuation = contact_dynamics(name, gains, inactive, frame=frame)
     x, u = state.rand(), np.random.randn(actuation.nu)
     errors = fd.check_differential(model, x, u)
     assert max(errors.values()) < FD_TOL, errors
@@ -139,9 +140,10 @@ def test_contact_switching_on_the_same_data():
     np.testing.assert_allclose(data.xout, df.xout, atol=1e-8)
 
 
-def test_damped_contact_dynamics_derivatives():
+@pytest.mark.parametrize("frame", ["local", "world_aligned"])
+def test_damped_contact_dynamics_derivatives(frame):
     """With damping ρ the model solves Jc a + a0 + ρ λ = 0 and its derivatives are exact."""
-    model, state, actuation = contact_dynamics("talos", (5.0, 1.0), damping=1e-2)
+    model, state, actuation = contact_dynamics("talos", (5.0, 1.0), damping=1e-2, frame=frame)
     x, u = state.rand(), np.random.randn(actuation.nu)
     errors = fd.check_differential(model, x, u)
     assert max(errors.values()) < FD_TOL, errors
@@ -223,6 +225,33 @@ def test_contact_dynamics_matches_pinocchio(name, damping):
                 assert np.abs(acc).max() < 1e-9, (f, acc)
 
 
+def test_world_aligned_forces_are_rotated_local_forces():
+    """Same dynamics in both conventions; λ_world_aligned = oRf λ_local (and for the torque part)."""
+    robot, state, actuation = load("talos")
+    refs = [pin.SE3.Random().homogeneous for _ in feet("talos")]
+
+    def model(frame):
+        contacts = locomo.ContactSet(state, actuation.nu)
+        for f, ref in zip(feet("talos"), refs):
+            contacts.add(f, locomo.ContactModel6D(state, f, ref, [2.0, 1.0], reference_frame=frame))
+        return locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts)
+
+    local, world = model("local"), model("world_aligned")
+    pmodel = pinocchio_model("talos")
+    pdata = pmodel.createData()
+    x, u = state.rand(), np.random.randn(actuation.nu)
+    dl, dw = local.createData(), world.createData()
+    local.calc(dl, x, u)
+    world.calc(dw, x, u)
+    np.testing.assert_allclose(dl.xout, dw.xout, atol=1e-9)
+    pin.framesForwardKinematics(pmodel, pdata, x[: state.nq])
+    for cl, cw in zip(dl.contact_forces, dw.contact_forces):
+        R = pdata.oMf[cl.frame].rotation
+        assert cw.reference_frame == "world_aligned" and cl.reference_frame == "local"
+        np.testing.assert_allclose(cw.force[:3], R @ cl.force[:3], atol=1e-8)
+        np.testing.assert_allclose(cw.force[3:], R @ cl.force[3:], atol=1e-8)
+
+
 def test_baumgarte_terms_match_their_definition():
     """a0 = J̇v + kp·error + kd·velocity: 3D error oRfᵀ(p − p_ref), 6D error log6(ref⁻¹ oMf)."""
     kp, kd = 7.0, 2.0
@@ -282,8 +311,9 @@ def test_shared_kinematics_for_the_residuals():
         np.testing.assert_allclose(data.com, pdata.com[0], atol=1e-10)
 
 
+@pytest.mark.parametrize("frame", ["local", "world_aligned"])
 @pytest.mark.parametrize("name", ["anymal", "talos"])
-def test_same_as_crocoddyl(name):
+def test_same_as_crocoddyl(name, frame):
     """Same formulation as Crocoddyl's ContactModel3D/6D (LOCAL, Baumgarte gains) with
     DifferentialActionModelContactFwdDynamics, and its ActionModelImpulseFwdDynamics."""
     crocoddyl = pytest.importorskip("crocoddyl")
@@ -296,20 +326,21 @@ def test_same_as_crocoddyl(name):
     contacts = locomo.ContactSet(state, actuation.nu)
     impulses = locomo.ImpulseSet(state)
     gains = np.array([8.0, 2.5])
+    rf = pin.LOCAL if frame == "local" else pin.LOCAL_WORLD_ALIGNED
     for f in feet(name):
         fid = pmodel.getFrameId(f)
         if name == "talos":
             ref = pin.SE3.Random()
-            ccontacts.addContact(f, crocoddyl.ContactModel6D(cstate, fid, ref, pin.LOCAL, cactuation.nu, gains))
-            contacts.add(f, locomo.ContactModel6D(state, f, ref.homogeneous, gains))
-            cimpulses.addImpulse(f, crocoddyl.ImpulseModel6D(cstate, fid, pin.LOCAL))
-            impulses.add(f, locomo.ImpulseModel6D(state, f))
+            ccontacts.addContact(f, crocoddyl.ContactModel6D(cstate, fid, ref, rf, cactuation.nu, gains))
+            contacts.add(f, locomo.ContactModel6D(state, f, ref.homogeneous, gains, reference_frame=frame))
+            cimpulses.addImpulse(f, crocoddyl.ImpulseModel6D(cstate, fid, rf))
+            impulses.add(f, locomo.ImpulseModel6D(state, f, frame))
         else:
             ref = np.random.randn(3)
-            ccontacts.addContact(f, crocoddyl.ContactModel3D(cstate, fid, ref, pin.LOCAL, cactuation.nu, gains))
-            contacts.add(f, locomo.ContactModel3D(state, f, ref, gains))
-            cimpulses.addImpulse(f, crocoddyl.ImpulseModel3D(cstate, fid, pin.LOCAL))
-            impulses.add(f, locomo.ImpulseModel3D(state, f))
+            ccontacts.addContact(f, crocoddyl.ContactModel3D(cstate, fid, ref, rf, cactuation.nu, gains))
+            contacts.add(f, locomo.ContactModel3D(state, f, ref, gains, reference_frame=frame))
+            cimpulses.addImpulse(f, crocoddyl.ImpulseModel3D(cstate, fid, rf))
+            impulses.add(f, locomo.ImpulseModel3D(state, f, frame))
     cmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
         cstate, cactuation, ccontacts, crocoddyl.CostModelSum(cstate, cactuation.nu))
     model = locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts)
@@ -338,11 +369,12 @@ def test_same_as_crocoddyl(name):
 
 
 # ------------------------------------------------------------------ impulses
-def impulse_model(name, restitution=0.0, damping=0.0, costs=True):
+def impulse_model(name, restitution=0.0, damping=0.0, costs=True, frame="local"):
     robot, state, actuation = load(name)
     impulses = locomo.ImpulseSet(state)
     for f in feet(name):
-        impulses.add(f, locomo.ImpulseModel6D(state, f) if name == "talos" else locomo.ImpulseModel3D(state, f))
+        impulses.add(f, locomo.ImpulseModel6D(state, f, frame) if name == "talos" else
+                     locomo.ImpulseModel3D(state, f, frame))
     return locomo.ActionModelImpulseFwdDynamics(state, impulses, costs_for(state, 0) if costs else None,
                                                 restitution, damping), state
 
@@ -353,9 +385,10 @@ def impulse_next(model, x):
     return data.xnext.copy(), np.concatenate([c.force for c in data.contact_forces]), data.cost
 
 
+@pytest.mark.parametrize("frame", ["local", "world_aligned"])
 @pytest.mark.parametrize("name,restitution", [("anymal", 0.0), ("anymal", 0.5), ("talos", 0.0), ("talos", 0.3)])
-def test_impulse_dynamics_derivatives(name, restitution):
-    model, state = impulse_model(name, restitution)
+def test_impulse_dynamics_derivatives(name, restitution, frame):
+    model, state = impulse_model(name, restitution, frame=frame)
     x = state.rand()
     data = model.createData()
     model.calc(data, x, np.zeros(0))
@@ -512,6 +545,10 @@ def test_bad_input():
         locomo.ContactModel3D(state, "LF_FOOT", [0.0, 0.0])
     with pytest.raises(ValueError, match="NaN"):
         locomo.ContactModel3D(state, "LF_FOOT", [0.0, float("nan"), 0.0])
+    with pytest.raises(ValueError, match="reference_frame must be 'local' or 'world_aligned'"):
+        locomo.ContactModel3D(state, "LF_FOOT", reference_frame="world")
+    with pytest.raises(ValueError, match="reference_frame"):
+        locomo.ImpulseModel6D(state, "LF_FOOT", "global")
     with pytest.raises(ValueError, match="4×4"):
         locomo.ContactModel6D(state, "LF_FOOT", np.eye(3))
     with pytest.raises(ValueError, match="rotation"):

@@ -45,6 +45,7 @@ void init_constraint_data(const Set& set, int nv, int ndx, int nu, std::vector<F
     f.frame = e.model->frame_id();
     f.dimension = e.model->dimension();
     f.active = e.active;
+    f.reference_frame = e.model->reference_frame();
     f.force = VectorXd::Zero(f.dimension);
     f.dforce_dx = MatrixXd::Zero(f.dimension, ndx);
     f.dforce_du = MatrixXd::Zero(f.dimension, nu);
@@ -144,13 +145,27 @@ void scatter_forces(const Set& set, const ConstraintKKTData& k, std::vector<Cont
 
 /// fext[joint] = Σ jMf · λ over the active constraints (LOCAL joint frames).
 template <class Set>
-void joint_forces(const Set& set, ConstraintKKTData& k) {
+void joint_forces(const Set& set, const pinocchio::Data& pin, ConstraintKKTData& k) {
   for (auto& f : k.fext) f.setZero();
   int row = 0;
   for (const auto& e : set.entries()) {
     if (!e.active) continue;
     const int dim = e.model->dimension();
-    e.model->addJointForce(k.lambda.segment(row, dim), k.fext[e.model->joint_id()]);
+    e.model->addJointForce(pin, k.lambda.segment(row, dim), k.fext[e.model->joint_id()]);
+    row += dim;
+  }
+}
+
+/// ∂RNEA/∂q += −Jᵀ ∂f_local/∂q of the world-aligned constraints (their force rotates with the frame).
+template <class Set>
+void add_force_derivatives(const Set& set, std::vector<FrameConstraintData>& datas, pinocchio::Data& pin,
+                           ConstraintKKTData& k) {
+  int row = 0;
+  const auto& entries = set.entries();
+  for (std::size_t i = 0; i < entries.size(); ++i) {
+    if (!entries[i].active) continue;
+    const int dim = entries[i].model->dimension();
+    entries[i].model->addForceDerivative(datas[i], pin, k.lambda.segment(row, dim));
     row += dim;
   }
 }
@@ -158,11 +173,24 @@ void joint_forces(const Set& set, ConstraintKKTData& k) {
 }  // namespace
 
 // ---------------------------------------------------------------- frame constraints
+pinocchio::ReferenceFrame contact_reference_frame(const std::string& name) {
+  if (name == "local") return pinocchio::LOCAL;
+  if (name == "world_aligned" || name == "local_world_aligned") return pinocchio::LOCAL_WORLD_ALIGNED;
+  throw std::invalid_argument("reference_frame must be 'local' or 'world_aligned', got '" + name + "'");
+}
+
+std::string contact_reference_frame_name(pinocchio::ReferenceFrame frame) {
+  return frame == pinocchio::LOCAL ? "local" : "world_aligned";
+}
+
 FrameConstraintModel::FrameConstraintModel(std::shared_ptr<StateMultibody> state, const std::string& frame,
-                                           int dimension, int nu, const char* kind)
-    : state_(std::move(state)), dimension_(dimension), nu_(nu) {
+                                           int dimension, int nu, pinocchio::ReferenceFrame reference_frame,
+                                           const char* kind)
+    : state_(std::move(state)), dimension_(dimension), nu_(nu), reference_frame_(reference_frame) {
   if (!state_) throw std::invalid_argument(std::string(kind) + ": state is null");
   if (nu < -1) throw std::invalid_argument(std::string(kind) + ": nu must be ≥ 0, got " + std::to_string(nu));
+  if (reference_frame != pinocchio::LOCAL && reference_frame != pinocchio::LOCAL_WORLD_ALIGNED)
+    throw std::invalid_argument(std::string(kind) + ": reference frame must be LOCAL or LOCAL_WORLD_ALIGNED");
   frame_id_ = state_->robot()->frame_id(frame);
   frame_name_ = frame;
   joint_id_ = state_->model().frames[frame_id_].parentJoint;
@@ -170,54 +198,101 @@ FrameConstraintModel::FrameConstraintModel(std::shared_ptr<StateMultibody> state
     throw std::invalid_argument(std::string(kind) + " frame '" + frame + "' is attached to the universe (fixed)");
 }
 
-void FrameConstraintModel::addJointForce(const VecRef& force, pinocchio::Force& joint_force) const {
+void FrameConstraintModel::addJointForce(const pinocchio::Data& pin, const VecRef& force,
+                                         pinocchio::Force& joint_force) const {
   const pinocchio::SE3& jMf = state_->model().frames[frame_id_].placement;
   pinocchio::Force f = pinocchio::Force::Zero();
-  if (dimension_ == 3) {
-    f.linear() = force;
-  } else {
-    f = pinocchio::Force(force.head<6>());
+  f.linear() = force.head<3>();
+  if (dimension_ == 6) f.angular() = force.tail<3>();
+  if (reference_frame_ == pinocchio::LOCAL_WORLD_ALIGNED) {  // f_local = oRfᵀ λ
+    const Eigen::Matrix3d& R = pin.oMf[frame_id_].rotation();
+    f.linear() = R.transpose() * f.linear();
+    f.angular() = R.transpose() * f.angular();
   }
   joint_force += jMf.act(f);
 }
 
+void FrameConstraintModel::addForceDerivative(FrameConstraintData& d, pinocchio::Data& pin,
+                                              const VecRef& force) const {
+  if (reference_frame_ == pinocchio::LOCAL) return;
+  // RNEA holds −Jᵀ f_local; with f_local = oRfᵀ λ at fixed λ: ∂f_local = [f_local]× Jω dq
+  const Eigen::Matrix3d& R = pin.oMf[frame_id_].rotation();
+  const Eigen::Vector3d f_lin = R.transpose() * force.head<3>();
+  d.fJf_df.topRows<3>().noalias() = pinocchio::skew(f_lin) * d.fJf.bottomRows<3>();
+  if (dimension_ == 6) {
+    const Eigen::Vector3d f_ang = R.transpose() * force.tail<3>();
+    d.fJf_df.bottomRows<3>().noalias() = pinocchio::skew(f_ang) * d.fJf.bottomRows<3>();
+  }
+  pin.dtau_dq.noalias() -= d.fJf.topRows(dimension_).transpose() * d.fJf_df.topRows(dimension_);
+}
+
+void FrameConstraintModel::rotate_rows(const pinocchio::Data& pin, const MatRef& in, MatOut out) const {
+  const Eigen::Matrix3d& R = pin.oMf[frame_id_].rotation();
+  out.topRows<3>().noalias() = R * in.topRows<3>();
+  if (dimension_ == 6) out.bottomRows<3>().noalias() = R * in.bottomRows<3>();
+}
+
+void FrameConstraintModel::rotate_derivative(const FrameConstraintData& d, const pinocchio::Data& pin,
+                                             const MatRef& dlocal, MatOut out) const {
+  // ∂(X c) = X ∂c + ∂X c,  ∂X c = −[R c]× R Jω dq  (per 3-row block)
+  const int nv = state_->nv();
+  const Eigen::Matrix3d& R = pin.oMf[frame_id_].rotation();
+  rotate_rows(pin, dlocal, out);
+  const Eigen::Matrix3d lin = pinocchio::skew(Eigen::Vector3d(R * d.c_local.head<3>())) * R;
+  out.topLeftCorner(3, nv).noalias() -= lin * d.fJf.bottomRows<3>();
+  if (dimension_ == 6) {
+    const Eigen::Matrix3d ang = pinocchio::skew(Eigen::Vector3d(R * d.c_local.tail<3>())) * R;
+    out.bottomLeftCorner(3, nv).noalias() -= ang * d.fJf.bottomRows<3>();
+  }
+}
+
 ContactModel::ContactModel(std::shared_ptr<StateMultibody> state, const std::string& frame, int dimension,
-                           const Eigen::Vector2d& gains, int nu)
-    : FrameConstraintModel(std::move(state), frame, dimension, nu, "contact"), gains_(gains) {
+                           const Eigen::Vector2d& gains, int nu, pinocchio::ReferenceFrame reference_frame)
+    : FrameConstraintModel(std::move(state), frame, dimension, nu, reference_frame, "contact"), gains_(gains) {
   check_gains(gains);
 }
 
 ContactModel3D::ContactModel3D(std::shared_ptr<StateMultibody> state, const std::string& frame,
-                               const Eigen::Vector3d& reference, const Eigen::Vector2d& gains, int nu)
-    : ContactModel(std::move(state), frame, 3, gains, nu), reference_(reference) {
+                               const Eigen::Vector3d& reference, const Eigen::Vector2d& gains, int nu,
+                               pinocchio::ReferenceFrame reference_frame)
+    : ContactModel(std::move(state), frame, 3, gains, nu, reference_frame), reference_(reference) {
   check_finite("contact reference", reference);
 }
 
 void ContactModel3D::calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc, VecOut a0) const {
   const auto& model = state_->model();
   pinocchio::getFrameJacobian(model, pin, frame_id_, pinocchio::LOCAL, d.fJf);
-  Jc = d.fJf.topRows<3>();
   d.v = pinocchio::getFrameVelocity(model, pin, frame_id_, pinocchio::LOCAL);
-  // classical acceleration at a = 0: J̇ v (linear part, LOCAL)
-  a0 = pinocchio::getFrameClassicalAcceleration(model, pin, frame_id_, pinocchio::LOCAL).linear();
+  // classical acceleration at a = 0: J̇ v (linear part, LOCAL), plus the Baumgarte terms
+  auto c = d.c_local.head<3>();
+  c = pinocchio::getFrameClassicalAcceleration(model, pin, frame_id_, pinocchio::LOCAL).linear();
   const pinocchio::SE3& oMf = pin.oMf[frame_id_];
   if (gains_[0] != 0.) {
     d.dp_local.noalias() = oMf.rotation().transpose() * (oMf.translation() - reference_);
-    a0 += gains_[0] * d.dp_local;
+    c += gains_[0] * d.dp_local;
   }
-  if (gains_[1] != 0.) a0 += gains_[1] * d.v.linear();
+  if (gains_[1] != 0.) c += gains_[1] * d.v.linear();
+  if (reference_frame_ == pinocchio::LOCAL) {
+    Jc = d.fJf.topRows<3>();
+    a0 = c;
+  } else {
+    Jc.noalias() = oMf.rotation() * d.fJf.topRows<3>();
+    a0.noalias() = oMf.rotation() * c;
+  }
 }
 
 void ContactModel3D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const {
   const auto& model = state_->model();
   const int nv = state_->nv();
+  const bool local = reference_frame_ == pinocchio::LOCAL;
   pinocchio::getFrameAccelerationDerivatives(model, pin, frame_id_, pinocchio::LOCAL, d.v_dq, d.a_dq, d.a_dv,
                                              d.a_da);
   // classical acceleration a_lin + ω × v_lin:  d(ω × v) = ω × dv − v × dω
   const Eigen::Matrix3d w_skew = pinocchio::skew(d.v.angular());
   const Eigen::Matrix3d v_skew = pinocchio::skew(d.v.linear());
-  auto dq = da0_dx.leftCols(nv);
-  auto dv = da0_dx.rightCols(nv);
+  MatOut out = local ? da0_dx : MatOut(d.dlocal_dx.topRows<3>());
+  auto dq = out.leftCols(nv);
+  auto dv = out.rightCols(nv);
   dq = d.a_dq.topRows<3>();
   dq.noalias() += w_skew * d.v_dq.topRows<3>();
   dq.noalias() -= v_skew * d.v_dq.bottomRows<3>();
@@ -234,6 +309,14 @@ void ContactModel3D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatO
     dq.noalias() += gains_[1] * d.v_dq.topRows<3>();
     dv.noalias() += gains_[1] * d.fJf.topRows<3>();
   }
+  if (!local) {
+    // the constraint value at the actual acceleration (data now at (q, v, a))
+    auto c = d.c_local.head<3>();
+    c = pinocchio::getFrameClassicalAcceleration(model, pin, frame_id_, pinocchio::LOCAL).linear();
+    if (gains_[0] != 0.) c += gains_[0] * d.dp_local;
+    if (gains_[1] != 0.) c += gains_[1] * d.v.linear();
+    rotate_derivative(d, pin, d.dlocal_dx.topRows<3>(), da0_dx);
+  }
 }
 
 pinocchio::SE3 placement_from_matrix(const Eigen::Matrix4d& M, const std::string& name) {
@@ -248,31 +331,40 @@ pinocchio::SE3 placement_from_matrix(const Eigen::Matrix4d& M, const std::string
 }
 
 ContactModel6D::ContactModel6D(std::shared_ptr<StateMultibody> state, const std::string& frame,
-                               const pinocchio::SE3& reference, const Eigen::Vector2d& gains, int nu)
-    : ContactModel(std::move(state), frame, 6, gains, nu), reference_(reference) {
+                               const pinocchio::SE3& reference, const Eigen::Vector2d& gains, int nu,
+                               pinocchio::ReferenceFrame reference_frame)
+    : ContactModel(std::move(state), frame, 6, gains, nu, reference_frame), reference_(reference) {
   check_finite("contact reference", reference.toHomogeneousMatrix());
 }
 
 void ContactModel6D::calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc, VecOut a0) const {
   const auto& model = state_->model();
   pinocchio::getFrameJacobian(model, pin, frame_id_, pinocchio::LOCAL, d.fJf);
-  Jc = d.fJf;
   d.v = pinocchio::getFrameVelocity(model, pin, frame_id_, pinocchio::LOCAL);
-  a0 = pinocchio::getFrameAcceleration(model, pin, frame_id_, pinocchio::LOCAL).toVector();
+  d.c_local = pinocchio::getFrameAcceleration(model, pin, frame_id_, pinocchio::LOCAL).toVector();
   if (gains_[0] != 0.) {
     d.rMf = reference_.actInv(pin.oMf[frame_id_]);
-    a0 += gains_[0] * pinocchio::log6(d.rMf).toVector();
+    d.c_local += gains_[0] * pinocchio::log6(d.rMf).toVector();
   }
-  if (gains_[1] != 0.) a0 += gains_[1] * d.v.toVector();
+  if (gains_[1] != 0.) d.c_local += gains_[1] * d.v.toVector();
+  if (reference_frame_ == pinocchio::LOCAL) {
+    Jc = d.fJf;
+    a0 = d.c_local;
+  } else {
+    rotate_rows(pin, d.fJf, Jc);
+    rotate_rows(pin, d.c_local, a0);
+  }
 }
 
 void ContactModel6D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const {
   const auto& model = state_->model();
   const int nv = state_->nv();
+  const bool local = reference_frame_ == pinocchio::LOCAL;
   pinocchio::getFrameAccelerationDerivatives(model, pin, frame_id_, pinocchio::LOCAL, d.v_dq, d.a_dq, d.a_dv,
                                              d.a_da);
-  auto dq = da0_dx.leftCols(nv);
-  auto dv = da0_dx.rightCols(nv);
+  MatOut out = local ? da0_dx : MatOut(d.dlocal_dx);
+  auto dq = out.leftCols(nv);
+  auto dv = out.rightCols(nv);
   dq = d.a_dq;
   dv = d.a_dv;
   if (gains_[0] != 0.) {
@@ -284,20 +376,38 @@ void ContactModel6D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatO
     dq.noalias() += gains_[1] * d.v_dq;
     dv.noalias() += gains_[1] * d.fJf;
   }
+  if (!local) {
+    // the constraint value at the actual acceleration (data now at (q, v, a))
+    d.c_local = pinocchio::getFrameAcceleration(model, pin, frame_id_, pinocchio::LOCAL).toVector();
+    if (gains_[0] != 0.) d.c_local += gains_[0] * pinocchio::log6(d.rMf).toVector();
+    if (gains_[1] != 0.) d.c_local += gains_[1] * d.v.toVector();
+    rotate_derivative(d, pin, d.dlocal_dx, da0_dx);
+  }
 }
 
 // ---------------------------------------------------------------- impulse constraints
-ImpulseModel::ImpulseModel(std::shared_ptr<StateMultibody> state, const std::string& frame, int dimension)
-    : FrameConstraintModel(std::move(state), frame, dimension, -1, "impulse") {}
+ImpulseModel::ImpulseModel(std::shared_ptr<StateMultibody> state, const std::string& frame, int dimension,
+                           pinocchio::ReferenceFrame reference_frame)
+    : FrameConstraintModel(std::move(state), frame, dimension, -1, reference_frame, "impulse") {}
 
 void ImpulseModel::calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc) const {
   pinocchio::getFrameJacobian(state_->model(), pin, frame_id_, pinocchio::LOCAL, d.fJf);
-  Jc = d.fJf.topRows(dimension_);
+  if (reference_frame_ == pinocchio::LOCAL)
+    Jc = d.fJf.topRows(dimension_);
+  else
+    rotate_rows(pin, d.fJf.topRows(dimension_), Jc);
 }
 
 void ImpulseModel::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut dvel_dq) const {
+  const int nv = state_->nv();
   pinocchio::getFrameVelocityDerivatives(state_->model(), pin, frame_id_, pinocchio::LOCAL, d.v_dq, d.a_da);
-  dvel_dq = d.v_dq.topRows(dimension_);
+  if (reference_frame_ == pinocchio::LOCAL) {
+    dvel_dq = d.v_dq.topRows(dimension_);
+  } else {
+    // h = X (J w): the LOCAL velocity at w rotated, ∂X adds −[R v]× R Jω
+    d.c_local = pinocchio::getFrameVelocity(state_->model(), pin, frame_id_, pinocchio::LOCAL).toVector();
+    rotate_derivative(d, pin, d.v_dq.topRows(dimension_), dvel_dq);
+  }
 }
 
 // ---------------------------------------------------------------- free forward dynamics
@@ -470,8 +580,9 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
   const auto v = x.tail(nv);
 
   // ∂/∂x of RNEA(q, v, a, fext = λ) = M a + b − Jcᵀ λ at fixed a, λ (Carpentier & Mansard 2018)
-  joint_forces(*contacts_, k);
+  joint_forces(*contacts_, pin, k);
   pinocchio::computeRNEADerivatives(model, pin, q, v, d.xout, k.fext);
+  add_force_derivatives(*contacts_, d.constraint_datas, pin, k);
   int row = 0;
   const auto& entries = contacts_->entries();
   for (std::size_t i = 0; i < entries.size(); ++i) {
@@ -628,8 +739,9 @@ void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics
   }
   // ∂(M(q) Δv − Jcᵀ Λ)/∂q = ∂RNEA(q, 0, Δv, Λ)/∂q without gravity
   d.dv = vnext - v;
-  joint_forces(*impulses_, k);
+  joint_forces(*impulses_, pin, k);
   pinocchio::computeRNEADerivatives(model_no_gravity_, pin, q, d.zero_nv, d.dv, k.fext);
+  add_force_derivatives(*impulses_, d.constraint_datas, pin, k);
 
   d.Fx.setZero();
   d.Fx.topLeftCorner(nv, nv).setIdentity();

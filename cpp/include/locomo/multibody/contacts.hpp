@@ -2,7 +2,10 @@
 //   a_c = Jc a + J̇c v + kp·error + kd·velocity = 0,
 // written in the contact frame (LOCAL). A point contact (3D) constrains the frame origin's classical
 // linear acceleration, error = oRfᵀ (p − p_ref); a surface contact (6D) the frame's spatial
-// acceleration, error = log6(ref⁻¹ · oMf).
+// acceleration, error = log6(ref⁻¹ · oMf). With reference_frame = LOCAL_WORLD_ALIGNED the same
+// constraint is expressed with world axes (rows rotated by oRf), and so is the contact force λ; the
+// rotation's dependence on q adds −[oRf c]× oRf Jω to ∂c/∂q and −Jᵀ ∂f_local/∂q to ∂RNEA/∂q
+// (as Crocoddyl's ContactModel3D/6D with LOCAL_WORLD_ALIGNED).
 // Contacts are grouped by name in a ContactSet; each can be switched on/off (set_active).
 #pragma once
 
@@ -18,10 +21,14 @@ namespace locomo {
 /// Buffers of one contact or impulse (frame Jacobian, kinematic derivatives).
 struct FrameConstraintData {
   explicit FrameConstraintData(int nv)
-      : fJf(pinocchio::Data::Matrix6x::Zero(6, nv)), v_dq(fJf), a_dq(fJf), a_dv(fJf), a_da(fJf),
-        Jlog(Eigen::Matrix<double, 6, 6>::Zero()), dp_local(Eigen::Vector3d::Zero()) {}
+      : fJf(pinocchio::Data::Matrix6x::Zero(6, nv)), v_dq(fJf), a_dq(fJf), a_dv(fJf), a_da(fJf), fJf_df(fJf),
+        dlocal_dx(MatrixXd::Zero(6, 2 * nv)), Jlog(Eigen::Matrix<double, 6, 6>::Zero()),
+        dp_local(Eigen::Vector3d::Zero()) {}
   pinocchio::Data::Matrix6x fJf;                   // frame Jacobian (LOCAL)
   pinocchio::Data::Matrix6x v_dq, a_dq, a_dv, a_da;  // frame velocity / acceleration derivatives
+  pinocchio::Data::Matrix6x fJf_df;                // world-aligned: ∂f_local/∂q = [f_local]× Jω
+  MatrixXd dlocal_dx;                              // world-aligned: derivative in the LOCAL frame
+  Eigen::Matrix<double, 6, 1> c_local = Eigen::Matrix<double, 6, 1>::Zero();  // constraint value, LOCAL
   pinocchio::Motion v = pinocchio::Motion::Zero();   // frame velocity (LOCAL)
   pinocchio::SE3 rMf = pinocchio::SE3::Identity();   // 6D: reference⁻¹ · oMf
   Eigen::Matrix<double, 6, 6> Jlog;                  // 6D: Jlog6(rMf)
@@ -38,20 +45,36 @@ class FrameConstraintModel {
   pinocchio::JointIndex joint_id() const { return joint_id_; }
   const std::string& frame_name() const { return frame_name_; }
   int nu() const { return nu_; }
+  /// LOCAL or LOCAL_WORLD_ALIGNED: the frame of the constraint rows and of the force λ.
+  pinocchio::ReferenceFrame reference_frame() const { return reference_frame_; }
   FrameConstraintData createData() const { return FrameConstraintData(state_->nv()); }
-  /// Adds the spatial force of λ (local frame, dimension entries) to its parent joint's external force.
-  void addJointForce(const VecRef& force, pinocchio::Force& joint_force) const;
+  /// Adds the spatial force of λ (dimension entries, in reference_frame) to its parent joint's external
+  /// force (LOCAL joint frame). Needs data.oMf of the frame.
+  void addJointForce(const pinocchio::Data& pin, const VecRef& force, pinocchio::Force& joint_force) const;
+  /// World-aligned only: adds −Jᵀ ∂f_local/∂q (f_local = oRfᵀ λ) to ∂RNEA/∂q in pin.dtau_dq; uses d.fJf
+  /// from calc.
+  void addForceDerivative(FrameConstraintData& d, pinocchio::Data& pin, const VecRef& force) const;
 
  protected:
   FrameConstraintModel(std::shared_ptr<StateMultibody> state, const std::string& frame, int dimension, int nu,
-                       const char* kind);
+                       pinocchio::ReferenceFrame reference_frame, const char* kind);
+  /// Rows of a LOCAL quantity expressed in reference_frame: out = X in (X = diag(oRf, oRf) for 6D).
+  void rotate_rows(const pinocchio::Data& pin, const MatRef& in, MatOut out) const;
+  /// ∂(X c_local)/∂x from ∂c_local/∂x (dlocal) and c_local (d.c_local), world-aligned.
+  void rotate_derivative(const FrameConstraintData& d, const pinocchio::Data& pin, const MatRef& dlocal,
+                         MatOut out) const;
   std::shared_ptr<StateMultibody> state_;
   int dimension_;
   pinocchio::FrameIndex frame_id_;
   pinocchio::JointIndex joint_id_;
   std::string frame_name_;
   int nu_;
+  pinocchio::ReferenceFrame reference_frame_;
 };
+
+/// "local" → LOCAL, "world_aligned" (or "local_world_aligned") → LOCAL_WORLD_ALIGNED; throws otherwise.
+pinocchio::ReferenceFrame contact_reference_frame(const std::string& name);
+std::string contact_reference_frame_name(pinocchio::ReferenceFrame frame);
 
 /// A contact constraint at the acceleration level; gains = [kp, kd] (Baumgarte, ≥ 0).
 class ContactModel : public FrameConstraintModel {
@@ -66,7 +89,7 @@ class ContactModel : public FrameConstraintModel {
 
  protected:
   ContactModel(std::shared_ptr<StateMultibody> state, const std::string& frame, int dimension,
-               const Eigen::Vector2d& gains, int nu);
+               const Eigen::Vector2d& gains, int nu, pinocchio::ReferenceFrame reference_frame);
   Eigen::Vector2d gains_;
 };
 
@@ -76,7 +99,8 @@ class ContactModel3D : public ContactModel {
  public:
   ContactModel3D(std::shared_ptr<StateMultibody> state, const std::string& frame,
                  const Eigen::Vector3d& reference = Eigen::Vector3d::Zero(),
-                 const Eigen::Vector2d& gains = Eigen::Vector2d::Zero(), int nu = -1);
+                 const Eigen::Vector2d& gains = Eigen::Vector2d::Zero(), int nu = -1,
+                 pinocchio::ReferenceFrame reference_frame = pinocchio::LOCAL);
   const Eigen::Vector3d& reference() const { return reference_; }
   void calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc, VecOut a0) const override;
   void calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const override;
@@ -90,7 +114,8 @@ class ContactModel6D : public ContactModel {
  public:
   ContactModel6D(std::shared_ptr<StateMultibody> state, const std::string& frame,
                  const pinocchio::SE3& reference = pinocchio::SE3::Identity(),
-                 const Eigen::Vector2d& gains = Eigen::Vector2d::Zero(), int nu = -1);
+                 const Eigen::Vector2d& gains = Eigen::Vector2d::Zero(), int nu = -1,
+                 pinocchio::ReferenceFrame reference_frame = pinocchio::LOCAL);
   const pinocchio::SE3& reference() const { return reference_; }
   void calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc, VecOut a0) const override;
   void calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const override;

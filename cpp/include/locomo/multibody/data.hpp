@@ -17,8 +17,9 @@
 
 namespace locomo {
 
-/// One active contact's force in its local frame (3 entries for a point contact, 6 = [f; τ] for a
-/// surface contact) and its derivatives w.r.t. x (tangent) and u.
+/// One active contact's force (3 entries for a point contact, 6 = [f; τ] for a surface contact) and
+/// its derivatives w.r.t. x (tangent) and u. The force is expressed in `reference_frame`: LOCAL (the
+/// contact frame, the default) or LOCAL_WORLD_ALIGNED (at the contact point, world axes).
 struct ContactForceData {
   std::string name;
   pinocchio::FrameIndex frame = 0;
@@ -26,6 +27,7 @@ struct ContactForceData {
   bool active = true;
   VectorXd force;
   MatrixXd dforce_dx, dforce_du;
+  pinocchio::ReferenceFrame reference_frame = pinocchio::LOCAL;
 };
 
 struct DataCollectorMultibody : public DataCollector {

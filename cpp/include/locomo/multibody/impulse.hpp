@@ -16,7 +16,8 @@
 
 namespace locomo {
 
-/// An impulse constraint on a frame: its linear velocity (3D) or spatial velocity (6D), LOCAL.
+/// An impulse constraint on a frame: its linear velocity (3D) or spatial velocity (6D), in the LOCAL
+/// frame or with world axes (LOCAL_WORLD_ALIGNED, then the impulse Λ too).
 class ImpulseModel : public FrameConstraintModel {
  public:
   /// Jc (dimension × nv) after the joint Jacobians are computed.
@@ -25,19 +26,22 @@ class ImpulseModel : public FrameConstraintModel {
   void calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut dvel_dq) const;
 
  protected:
-  ImpulseModel(std::shared_ptr<StateMultibody> state, const std::string& frame, int dimension);
+  ImpulseModel(std::shared_ptr<StateMultibody> state, const std::string& frame, int dimension,
+               pinocchio::ReferenceFrame reference_frame);
 };
 
 class ImpulseModel3D : public ImpulseModel {
  public:
-  ImpulseModel3D(std::shared_ptr<StateMultibody> state, const std::string& frame)
-      : ImpulseModel(std::move(state), frame, 3) {}
+  ImpulseModel3D(std::shared_ptr<StateMultibody> state, const std::string& frame,
+                 pinocchio::ReferenceFrame reference_frame = pinocchio::LOCAL)
+      : ImpulseModel(std::move(state), frame, 3, reference_frame) {}
 };
 
 class ImpulseModel6D : public ImpulseModel {
  public:
-  ImpulseModel6D(std::shared_ptr<StateMultibody> state, const std::string& frame)
-      : ImpulseModel(std::move(state), frame, 6) {}
+  ImpulseModel6D(std::shared_ptr<StateMultibody> state, const std::string& frame,
+                 pinocchio::ReferenceFrame reference_frame = pinocchio::LOCAL)
+      : ImpulseModel(std::move(state), frame, 6, reference_frame) {}
 };
 
 class ImpulseSet : public NamedConstraintSet<ImpulseModel> {
