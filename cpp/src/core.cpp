@@ -367,11 +367,11 @@ void DifferentialActionModel::calcDiff(DifferentialActionData& d, const VecRef& 
   calcCostsDiff(d, x, u);
 }
 void DifferentialActionModel::calc(DifferentialActionData& d, const VecRef& x) const {
-  calcDynamics(d, x, u_zero_);
+  calcTerminal(d, x);
   calcCosts(d, x, u_zero_);
 }
 void DifferentialActionModel::calcDiff(DifferentialActionData& d, const VecRef& x) const {
-  calcDynamicsDiff(d, x, u_zero_);
+  calcTerminalDiff(d, x);
   calcCostsDiff(d, x, u_zero_);
 }
 

@@ -82,7 +82,7 @@ class DifferentialActionModel {
 
   void calc(DifferentialActionData& data, const VecRef& x, const VecRef& u) const;
   void calcDiff(DifferentialActionData& data, const VecRef& x, const VecRef& u) const;
-  /// Terminal: only the costs at u = 0 (the dynamics are evaluated too, residuals may need them).
+  /// Terminal: only the costs at u = 0, after calcTerminal (what the residuals read).
   void calc(DifferentialActionData& data, const VecRef& x) const;
   void calcDiff(DifferentialActionData& data, const VecRef& x) const;
   virtual std::shared_ptr<DifferentialActionData> createData() const;
@@ -98,6 +98,12 @@ class DifferentialActionModel {
  protected:
   virtual void calcDynamics(DifferentialActionData& data, const VecRef& x, const VecRef& u) const = 0;
   virtual void calcDynamicsDiff(DifferentialActionData& data, const VecRef& x, const VecRef& u) const = 0;
+  /// What a terminal node computes before its costs: by default the dynamics at u = 0. Models whose
+  /// dynamics mean nothing without controls (contact forces) override it to fill only what residuals read.
+  virtual void calcTerminal(DifferentialActionData& data, const VecRef& x) const { calcDynamics(data, x, u_zero_); }
+  virtual void calcTerminalDiff(DifferentialActionData& data, const VecRef& x) const {
+    calcDynamicsDiff(data, x, u_zero_);
+  }
   /// Data the residuals of this model read (null for the core models).
   virtual DataCollector* shared(DifferentialActionData&) const { return nullptr; }
   /// Creates the cost data once `data` is fully constructed (subclasses' createData call it last).
