@@ -607,8 +607,8 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
     k.rhs.middleCols(ny, nc) = k.Jc.topRows(nc).transpose();
     // many right-hand sides: a dense Cholesky of M (upper triangle from computeRNEADerivatives) is
     // faster than Pinocchio's sparse one column by column
-    k.Mfactor.triangularView<Eigen::Upper>() = pin.M.triangularView<Eigen::Upper>();
-    Eigen::LLT<Eigen::Ref<MatrixXd>, Eigen::Upper> llt(k.Mfactor);
+    k.Mfactor.triangularView<Eigen::Lower>() = pin.M.transpose();
+    Eigen::LLT<Eigen::Ref<MatrixXd>> llt(k.Mfactor);
     auto rhs = k.rhs.leftCols(ny + nc);
     llt.solveInPlace(rhs);
     const auto Y = k.rhs.leftCols(ny);
