@@ -593,3 +593,60 @@ def test_bad_input():
     imodel = locomo.ActionModelImpulseFwdDynamics(state, impulses)
     with pytest.raises(ValueError, match="u has size 2, expected 0"):
         imodel.calc(imodel.createData(), state.rand(), np.zeros(2))
+
+
+ALLOCATION_SCRIPT = """
+import sys, numpy as np, locomo
+sys.path.insert(0, {support!r})
+from robots_for_tests import load, feet
+robot, state, actuation = load("anymal")
+x0 = state.zero()
+x0[: state.nq] = robot.reference_configuration("standing")
+
+def node(contact_feet, integrator, frame):
+    contacts = locomo.ContactSet(state, actuation.nu)
+    for f in contact_feet:
+        contacts.add(f, locomo.ContactModel3D(state, f, np.zeros(3), [1.0, 1.0], reference_frame=frame))
+    costs = locomo.CostSum(state, actuation.nu)
+    costs.add("state", locomo.ResidualState(state, x0, actuation.nu), 1.0)
+    costs.add("control", locomo.ResidualControl(state, np.zeros(actuation.nu)), 1e-3)
+    if contact_feet:
+        dam = locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts, costs, 1e-8)
+    else:
+        dam = locomo.DifferentialActionModelFreeFwdDynamics(state, actuation, costs)
+    return integrator(dam, 1e-2)
+
+impulses = locomo.ImpulseSet(state)
+impulses.add("LF", locomo.ImpulseModel3D(state, "LF_FOOT", "world_aligned"))
+impulse_costs = locomo.CostSum(state, 0)
+impulse_costs.add("state", locomo.ResidualState(state, x0, 0), 1.0)
+euler, rk4 = locomo.IntegratedActionModelEuler, locomo.IntegratedActionModelRK4
+running = ([node(feet("anymal")[1:], euler, "local")] * 3
+           + [locomo.ActionModelImpulseFwdDynamics(state, impulses, impulse_costs, 0.2, 1e-9)]
+           + [node(feet("anymal"), rk4, "world_aligned")] * 3 + [node([], euler, "local")] * 2)
+problem = locomo.ShootingProblem(x0, running, node(feet("anymal"), euler, "local"))
+problem.nthreads = int(sys.argv[1])
+solver = locomo.SolverFDDP(problem)
+xs = [x0] * (problem.T + 1)
+us = problem.quasi_static(xs[:-1])
+solver.solve(xs, us, 5)
+print(solver._count_solve_allocations(xs, us, 5))
+"""
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_dynamics_do_not_allocate(threads):
+    """calc/calcDiff of free, contact (Euler, RK4, local and world-aligned) and impulse nodes inside an
+    FDDP solve make no heap allocation (LD_PRELOAD-ed counter)."""
+    import os
+    import subprocess
+    import sys
+
+    counter = os.path.join(os.path.dirname(locomo._core.__file__), "liblocomo_alloc_counter.so")
+    if not os.path.exists(counter):
+        pytest.skip("allocation counter library not built")
+    script = ALLOCATION_SCRIPT.format(support=os.path.join(os.path.dirname(__file__), "support"))
+    out = subprocess.run([sys.executable, "-c", script, str(threads)], env=dict(os.environ, LD_PRELOAD=counter),
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert int(out.stdout.strip().splitlines()[-1]) == 0
