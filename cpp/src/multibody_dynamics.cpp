@@ -36,7 +36,7 @@ void check_nonnegative(const std::string& name, double value) {
 
 /// Contact forces, one entry per constraint of the set (inactive ones stay at zero).
 template <class Set>
-void init_constraint_data(const Set& set, int nv, int ndx, int nu, std::vector<FrameConstraintData>& datas,
+void init_constraint_data(const Set& set, int ndx, int nu, std::vector<FrameConstraintData>& datas,
                           std::vector<ContactForceData>& forces) {
   for (const auto& e : set.entries()) {
     datas.push_back(e.model->createData());
@@ -51,7 +51,6 @@ void init_constraint_data(const Set& set, int nv, int ndx, int nu, std::vector<F
     f.dforce_du = MatrixXd::Zero(f.dimension, nu);
     forces.push_back(std::move(f));
   }
-  (void)nv;
 }
 
 /// M = U D Uᵀ (Pinocchio's sparse Cholesky of data.M), W = D^-1/2 U⁻¹ Jcᵀ and the Cholesky factor of
@@ -399,7 +398,6 @@ void ImpulseModel::calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc)
 }
 
 void ImpulseModel::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut dvel_dq) const {
-  const int nv = state_->nv();
   pinocchio::getFrameVelocityDerivatives(state_->model(), pin, frame_id_, pinocchio::LOCAL, d.v_dq, d.a_da);
   if (reference_frame_ == pinocchio::LOCAL) {
     dvel_dq = d.v_dq.topRows(dimension_);
@@ -485,7 +483,7 @@ DifferentialActionDataContactFwdDynamics::DifferentialActionDataContactFwdDynami
       kkt(m.state()->nv(), m.contacts()->nc_total(), m.state()->ndx() + m.nu() + m.contacts()->nc_total()),
       joint_dacc(m.multibody_state()->model().njoints, pinocchio::Motion::Zero()) {
   kkt.fext.assign(m.multibody_state()->model().njoints, pinocchio::Force::Zero());
-  init_constraint_data(*m.contacts(), m.state()->nv(), m.state()->ndx(), m.nu(), constraint_datas, contacts);
+  init_constraint_data(*m.contacts(), m.state()->ndx(), m.nu(), constraint_datas, contacts);
   multibody.pinocchio = &pinocchio;
   multibody.tau = &tau;
   multibody.dtau_du = &dtau_du;
@@ -637,7 +635,7 @@ ActionDataImpulseFwdDynamics::ActionDataImpulseFwdDynamics(const ActionModelImpu
       dv(VectorXd::Zero(m.state()->nv())), w(VectorXd::Zero(m.state()->nv())), tau(VectorXd::Zero(m.state()->nv())),
       dtau_du(MatrixXd::Zero(m.state()->nv(), 0)) {
   kkt.fext.assign(m.multibody_state()->model().njoints, pinocchio::Force::Zero());
-  init_constraint_data(*m.impulses(), m.state()->nv(), m.state()->ndx(), 0, constraint_datas, contacts);
+  init_constraint_data(*m.impulses(), m.state()->ndx(), 0, constraint_datas, contacts);
   multibody.pinocchio = &pinocchio;
   multibody.tau = &tau;
   multibody.dtau_du = &dtau_du;
