@@ -627,6 +627,35 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
   pinocchio::jacobianCenterOfMass(model, pin, false);
 }
 
+void DifferentialActionModelContactFwdDynamics::calcTerminal(DifferentialActionData& data, const VecRef& x) const {
+  auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
+  auto& pin = d.pinocchio;
+  const auto& model = mstate_->model();
+  d.xout.setZero();
+  d.tau.setZero();
+  pinocchio::forwardKinematics(model, pin, x.head(mstate_->nq()), x.tail(mstate_->nv()), d.xout);
+  pinocchio::updateFramePlacements(model, pin);
+  pinocchio::centerOfMass(model, pin, pinocchio::ACCELERATION, false);
+  for (auto& c : d.contacts) {
+    c.force.setZero();
+    c.dforce_dx.setZero();
+    c.dforce_du.setZero();
+  }
+}
+
+void DifferentialActionModelContactFwdDynamics::calcTerminalDiff(DifferentialActionData& data,
+                                                                 const VecRef& x) const {
+  auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
+  auto& pin = d.pinocchio;
+  const auto& model = mstate_->model();
+  const auto q = x.head(mstate_->nq());
+  pinocchio::computeForwardKinematicsDerivatives(model, pin, q, x.tail(mstate_->nv()), d.xout);
+  pinocchio::updateFramePlacements(model, pin);
+  pinocchio::jacobianCenterOfMass(model, pin, false);
+  d.Fx.setZero();
+  d.Fu.setZero();
+}
+
 // ---------------------------------------------------------------- impulse dynamics
 ActionDataImpulseFwdDynamics::ActionDataImpulseFwdDynamics(const ActionModelImpulseFwdDynamics& m)
     : ActionData(m), pinocchio(m.multibody_state()->model()),

@@ -90,6 +90,10 @@ class DifferentialActionModelContactFwdDynamics : public DifferentialActionModel
  protected:
   void calcDynamics(DifferentialActionData& data, const VecRef& x, const VecRef& u) const override;
   void calcDynamicsDiff(DifferentialActionData& data, const VecRef& x, const VecRef& u) const override;
+  /// Terminal node (no control, hence no contact forces): only the kinematics of the shared-data
+  /// contract at (q, v), with zero contact forces — as Crocoddyl's terminal contact nodes.
+  void calcTerminal(DifferentialActionData& data, const VecRef& x) const override;
+  void calcTerminalDiff(DifferentialActionData& data, const VecRef& x) const override;
   DataCollector* shared(DifferentialActionData& data) const override;
 
  private:
