@@ -4,4 +4,4 @@ import sys
 from .cli import main
 
 if __name__ == "__main__":
-    sys.exit(main(["solve", "cartpole", "--out", "results"]))
+    sys.exit(main(["solve", "anymal_trot", "--out", "results"]))
