@@ -1,5 +1,4 @@
 // Bindings of the core: states, activations, residuals, costs, actions, problem, solvers.
-#include <dlfcn.h>
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
 #include <nanobind/stl/shared_ptr.h>
@@ -10,6 +9,8 @@
 #include "locomo/core/integrator.hpp"
 #include "locomo/core/models.hpp"
 #include "locomo/core/solvers.hpp"
+
+#include "alloc_count.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -32,17 +33,6 @@ void check_data(const Model& m, const Data& d) {
     throw std::invalid_argument("data was not created by this model (use model.createData())");
 }
 
-/// Heap allocations made by fn(), counted by the LD_PRELOAD-ed counter (-1 if it is not loaded).
-template <class F>
-long count_allocations(F&& fn) {
-  using Fn = long (*)();
-  auto start = reinterpret_cast<Fn>(dlsym(RTLD_DEFAULT, "locomo_alloc_start"));
-  auto stop = reinterpret_cast<Fn>(dlsym(RTLD_DEFAULT, "locomo_alloc_stop"));
-  if (!start || !stop) return -1;
-  start();
-  fn();
-  return stop();
-}
 
 }  // namespace
 

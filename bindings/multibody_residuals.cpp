@@ -1,5 +1,4 @@
 // Bindings of the multibody residuals, friction/wrench cones, limits and the standalone evaluator.
-#include <dlfcn.h>
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
 #include <nanobind/stl/optional.h>
@@ -12,6 +11,8 @@
 #include "locomo/core/cost.hpp"
 #include "locomo/multibody/residuals.hpp"
 
+#include "alloc_count.hpp"
+
 namespace nb = nanobind;
 using namespace nb::literals;
 using namespace locomo;
@@ -21,17 +22,6 @@ namespace {
 using SP = std::shared_ptr<StateMultibody>;
 constexpr const char* kNu = "nu = -1 picks nv − 6 for a floating base, nv otherwise.";
 
-/// Heap allocations made by fn(), counted by the LD_PRELOAD-ed counter (-1 if it is not loaded).
-template <class F>
-long count_allocations(F&& fn) {
-  using Fn = long (*)();
-  auto start = reinterpret_cast<Fn>(dlsym(RTLD_DEFAULT, "locomo_alloc_start"));
-  auto stop = reinterpret_cast<Fn>(dlsym(RTLD_DEFAULT, "locomo_alloc_stop"));
-  if (!start || !stop) return -1;
-  start();
-  fn();
-  return stop();
-}
 
 VectorXd to_vector(const std::vector<double>& v) { return Eigen::Map<const VectorXd>(v.data(), Eigen::Index(v.size())); }
 
