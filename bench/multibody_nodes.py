@@ -27,9 +27,10 @@ def best_per_call(fn, calls=2000, repeats=5):
 
 
 def pinocchio_model(robot_name):
-    info = robots.info(robot_name)
+    """The same robot as a Python Pinocchio model, from example-robot-data's loader."""
     import example_robot_data
-    return example_robot_data.load(robot_name).model if info else None
+
+    return example_robot_data.load(robot_name).model
 
 
 def row(robot_name, builder):

@@ -9,7 +9,7 @@ import pytest
 
 import fd
 import locomo
-from robots_for_tests import feet, load, pinocchio_model, reference
+from robots_for_tests import feet, load, pinocchio_model
 
 FD_TOL = 1e-6  # observed max relative errors are 1e-10 … 3e-8
 

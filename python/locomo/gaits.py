@@ -14,7 +14,7 @@ jumping. The formulation and weights are those of Crocoddyl's published gait exa
 Each builder returns the list of nodes; `problem(nodes)` turns it into a ShootingProblem.
 """
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Sequence
 
 import numpy as np
 
