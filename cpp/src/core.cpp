@@ -237,6 +237,8 @@ void CostSum::calcDiff(CostSumData& d, const VecRef& x, const VecRef& u) const {
     ActivationData& ad = *td.activation;
     t.residual->calcDiff(rd, x, u);
     t.activation->calcDiff(ad, rd.r);
+    // an inactive barrier (cone satisfied, joint within limits) has Ar = 0, Arr = 0: nothing to add
+    if (t.activation->diagonal_hessian() && ad.Ar.isZero(0.) && ad.Arr.diagonal().isZero(0.)) continue;
     const double w = t.weight;
     const bool x_dep = t.residual->q_dependent() || t.residual->v_dependent();
     const bool u_dep = t.residual->u_dependent() && nu_ > 0;
