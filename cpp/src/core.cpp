@@ -421,9 +421,19 @@ void IntegratedActionModelEuler::calcDiff(ActionData& data, const VecRef& x, con
   d.dx_du.bottomRows(nv) = dd.Fu * dt_;
   state_->Jintegrate(x, d.dx, d.Jx, Argument::first);
   state_->Jintegrate(x, d.dx, d.Jdx, Argument::second);
-  d.Fx = d.Jx;
-  d.Fx.noalias() += d.Jdx * d.dx_dx;
-  d.Fu.noalias() = d.Jdx * d.dx_du;
+  if (state_->split_tangent()) {
+    // Jx = [[Jx_q, 0], [0, I]], Jdx = [[Jdx_q, 0], [0, I]]: only the q rows need products
+    d.Fx.topRows(nv).noalias() = d.Jdx.topLeftCorner(nv, nv) * d.dx_dx.topRows(nv);
+    d.Fx.topLeftCorner(nv, nv) += d.Jx.topLeftCorner(nv, nv);
+    d.Fx.bottomRows(nv) = d.dx_dx.bottomRows(nv);
+    d.Fx.bottomRightCorner(nv, nv).diagonal().array() += 1.;
+    d.Fu.topRows(nv).noalias() = d.Jdx.topLeftCorner(nv, nv) * d.dx_du.topRows(nv);
+    d.Fu.bottomRows(nv) = d.dx_du.bottomRows(nv);
+  } else {
+    d.Fx = d.Jx;
+    d.Fx.noalias() += d.Jdx * d.dx_dx;
+    d.Fu.noalias() = d.Jdx * d.dx_du;
+  }
   d.Lx = dt_ * dd.Lx;
   d.Lu = dt_ * dd.Lu;
   d.Lxx = dt_ * dd.Lxx;

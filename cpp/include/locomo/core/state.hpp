@@ -27,6 +27,10 @@ class State {
   /// d(x1 ⊖ x0)/dx0 (first) or d(x1 ⊖ x0)/dx1 (second).
   virtual void Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const = 0;
 
+  /// True when the velocity part is Euclidean and independent of q, so that Jintegrate and Jdiff are
+  /// block diagonal [[J_q, 0], [0, ±I]]; integrators then skip the zero blocks.
+  virtual bool split_tangent() const { return false; }
+
   /// Throws unless x has size nx and is finite.
   void check_state(std::string_view name, const VecRef& x) const { check_vector(name, x, nx_); }
 
@@ -46,6 +50,7 @@ class StateVector : public State {
   void diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const override;
   void Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const override;
   void Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const override;
+  bool split_tangent() const override { return true; }  // the Jacobians are ±identity
 };
 
 }  // namespace locomo

@@ -19,6 +19,7 @@ class StateMultibody : public State {
   void diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const override;
   void Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const override;
   void Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const override;
+  bool split_tangent() const override { return true; }  // v ∈ R^nv, independent of q
 
  private:
   std::shared_ptr<Robot> robot_;
