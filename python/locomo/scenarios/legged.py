@@ -6,7 +6,7 @@ from locomo import gaits, robots
 
 from . import Scenario, scenario
 
-# name → (robot, builder class, gait, parameters). Time steps and knots are those of Crocoddyl's
+# name → (robot, gait, parameters). Time steps and knots are those of Crocoddyl's
 # quadrupedal_gaits / bipedal_gaits examples.
 QUADRUPED_WALK = dict(step_length=0.25, step_height=0.15, dt=1e-2, step_knots=25, support_knots=2)
 QUADRUPED_TROT = dict(step_length=0.15, step_height=0.1, dt=1e-2, step_knots=25, support_knots=2)
