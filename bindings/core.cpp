@@ -43,6 +43,8 @@ void bind_core(nb::module_& m) {
       .def_prop_ro("ndx", &State::ndx)
       .def_prop_ro("nq", &State::nq)
       .def_prop_ro("nv", &State::nv)
+      .def_prop_ro("jdiff_dense_block", &State::jdiff_dense_block,
+                   "k such that Jdiff(x0, x1, 'second') = blockdiag(D (k × k), I)")
       .def("zero", &State::zero)
       .def("rand", &State::rand)
       .def("integrate", [](const State& s, const VecRef& x, const VecRef& dx) {
@@ -343,6 +345,16 @@ void bind_core(nb::module_& m) {
       .def_prop_ro("gap_norm", &Solver::gap_norm)
       .def_prop_ro("iter", &Solver::iter)
       .def_prop_ro("is_feasible", &Solver::is_feasible)
+      .def_prop_ro("timings", [](const Solver& s) {
+        const SolverTimings& t = s.timings();
+        nb::dict d;
+        d["calc"] = t.calc;
+        d["calc_diff"] = t.calc_diff;
+        d["backward"] = t.backward;
+        d["forward"] = t.forward;
+        d["forward_passes"] = t.forward_passes;
+        return d;
+      }, "wall time (s) per phase of the last solve: calc, calc_diff, backward, forward, and the number of forward passes")
       .def_prop_ro("status", [](const Solver& s) { return std::string(to_string(s.status())); })
       .def_prop_ro("status_message", &Solver::status_message)
       .def("set_callbacks", &Solver::set_callbacks, "callbacks"_a)

@@ -528,3 +528,46 @@ def test_bad_input():
         res.createData()  # no shared multibody data outside a multibody node
     with pytest.raises(TypeError):
         locomo.ResidualCoMPosition(locomo.StateVector(4), np.zeros(3), 0)
+
+
+@pytest.mark.parametrize("name", ["anymal", "talos", "icub", "solo12"])
+def test_state_difference_jacobian_structure(name):
+    """Jdiff(x0, x1, second) = blockdiag(D, I) with D of size jdiff_dense_block (the free-flyer): the
+    state costs rely on it to skip products."""
+    _, state, _ = setup(name) if name in ROBOTS else (None, locomo.StateMultibody(robots.load(name)), None)
+    k = state.jdiff_dense_block
+    assert k == 6  # floating base, all other joints 1-dof
+    for _ in range(5):
+        J = state.Jdiff(state.rand(), state.rand(), "second")
+        np.testing.assert_array_equal(J[k:, k:], np.eye(state.ndx - k))
+        np.testing.assert_array_equal(J[:k, k:], 0.0)
+        np.testing.assert_array_equal(J[k:, :k], 0.0)
+        assert np.abs(J[:k, :k] - np.eye(k)).max() > 1e-3  # the SE(3) block is not trivial
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_state_and_control_costs_gauss_newton(name):
+    """The structured Gauss–Newton terms of state and control costs equal the dense Σ w Rxᵀ diag(a'') Rx."""
+    _, state, actuation = setup(name)
+    nu = actuation.nu
+    xref, x, u = state.rand(), state.rand(), np.random.randn(nu)
+    w_x = np.random.rand(state.ndx) + 0.1
+    lb, ub = -0.3 * np.ones(state.ndx), 0.3 * np.ones(state.ndx)  # some rows violate the bounds
+    costs = locomo.CostSum(state, nu)
+    costs.add("weighted", locomo.ResidualState(state, xref, nu), 0.7, locomo.ActivationWeightedQuadratic(w_x))
+    costs.add("bounds", locomo.ResidualState(state, xref, nu), 2.0, locomo.ActivationQuadraticBarrier(lb, ub))
+    costs.add("control", locomo.ResidualControl(state, np.zeros(nu)), 0.1)
+    model = locomo.DifferentialActionModelFreeFwdDynamics(state, actuation, costs)
+    data = model.createData()
+    model.calc(data, x, u)
+    model.calcDiff(data, x, u)
+    r = state.diff(xref, x)
+    Rx = state.Jdiff(xref, x, "second")
+    viol = np.minimum(r - lb, 0) + np.maximum(r - ub, 0)
+    Lx = 0.7 * Rx.T @ (w_x * r) + 2.0 * Rx.T @ viol
+    Lxx = 0.7 * Rx.T @ np.diag(w_x) @ Rx + 2.0 * Rx.T @ np.diag((viol != 0).astype(float)) @ Rx
+    np.testing.assert_allclose(data.Lx, Lx, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(data.Lxx, Lxx, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(data.Lu, 0.1 * u, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(data.Luu, 0.1 * np.eye(nu), rtol=1e-12, atol=1e-14)
+    assert np.count_nonzero(viol) > 0

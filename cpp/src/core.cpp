@@ -131,6 +131,19 @@ void ResidualState::calc(ResidualData& d, const VecRef& x, const VecRef&) const 
 void ResidualState::calcDiff(ResidualData& d, const VecRef& x, const VecRef&) const {
   state_->Jdiff(reference_, x, d.Rx, Argument::second);
 }
+bool ResidualState::addDiagonalGaussNewton(const ResidualData& d, double w, const VecRef& Ar, const MatrixXd& Arr,
+                                           MatOut scratch, VecOut Lx, VecOut, MatOut Lxx, MatOut) const {
+  const int k = state_->jdiff_dense_block(), n = nr_ - k;
+  const auto D = d.Rx.topLeftCorner(k, k);
+  auto arrD = scratch.topLeftCorner(k, k);
+  const auto arr = Arr.diagonal();
+  arrD.noalias() = arr.head(k).asDiagonal() * D;
+  Lx.head(k).noalias() += w * D.transpose() * Ar.head(k);
+  Lx.tail(n) += w * Ar.tail(n);
+  Lxx.topLeftCorner(k, k).noalias() += w * D.transpose() * arrD;
+  Lxx.diagonal().tail(n) += w * arr.tail(n);
+  return true;
+}
 
 ResidualControl::ResidualControl(std::shared_ptr<State> state, const VecRef& reference)
     : Residual(state, int(reference.size()), int(reference.size()), false, false, true), reference_(reference) {
@@ -138,6 +151,12 @@ ResidualControl::ResidualControl(std::shared_ptr<State> state, const VecRef& ref
 }
 void ResidualControl::calc(ResidualData& d, const VecRef&, const VecRef& u) const { d.r = u - reference_; }
 void ResidualControl::calcDiff(ResidualData&, const VecRef&, const VecRef&) const {}
+bool ResidualControl::addDiagonalGaussNewton(const ResidualData&, double w, const VecRef& Ar, const MatrixXd& Arr,
+                                             MatOut, VecOut, VecOut Lu, MatOut, MatOut Luu) const {
+  Lu += w * Ar;
+  Luu.diagonal() += w * Arr.diagonal();
+  return true;
+}
 std::shared_ptr<ResidualData> ResidualControl::createData(DataCollector* shared) const {
   auto d = Residual::createData(shared);
   d->Ru.setIdentity();  // constant
@@ -240,6 +259,9 @@ void CostSum::calcDiff(CostSumData& d, const VecRef& x, const VecRef& u) const {
     // an inactive barrier (cone satisfied, joint within limits) has Ar = 0, Arr = 0: nothing to add
     if (t.activation->diagonal_hessian() && ad.Ar.isZero(0.) && ad.Arr.diagonal().isZero(0.)) continue;
     const double w = t.weight;
+    if (t.activation->diagonal_hessian() &&
+        t.residual->addDiagonalGaussNewton(rd, w, ad.Ar, ad.Arr, td.ArrRx, d.Lx, d.Lu, d.Lxx, d.Luu))
+      continue;
     const bool x_dep = t.residual->q_dependent() || t.residual->v_dependent();
     const bool u_dep = t.residual->u_dependent() && nu_ > 0;
     if (t.activation->diagonal_hessian()) {

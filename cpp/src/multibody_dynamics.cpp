@@ -283,38 +283,30 @@ void ContactModel3D::calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut J
 void ContactModel3D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const {
   const auto& model = state_->model();
   const int nv = state_->nv();
-  const bool local = reference_frame_ == pinocchio::LOCAL;
-  pinocchio::getFrameAccelerationDerivatives(model, pin, frame_id_, pinocchio::LOCAL, d.v_dq, d.a_dq, d.a_dv,
-                                             d.a_da);
-  // classical acceleration a_lin + ω × v_lin:  d(ω × v) = ω × dv − v × dω
-  const Eigen::Matrix3d w_skew = pinocchio::skew(d.v.angular());
-  const Eigen::Matrix3d v_skew = pinocchio::skew(d.v.linear());
-  MatOut out = local ? da0_dx : MatOut(d.dlocal_dx.topRows<3>());
-  auto dq = out.leftCols(nv);
-  auto dv = out.rightCols(nv);
-  dq = d.a_dq.topRows<3>();
-  dq.noalias() += w_skew * d.v_dq.topRows<3>();
-  dq.noalias() -= v_skew * d.v_dq.bottomRows<3>();
-  dv = d.a_dv.topRows<3>();
-  dv.noalias() += w_skew * d.fJf.topRows<3>();
-  dv.noalias() -= v_skew * d.fJf.bottomRows<3>();
+  // classical acceleration of the contact point, straight in the constraint's frame (for a world-aligned
+  // frame this is d²p/dt², whose derivative includes the frame's rotation)
+  auto v_dq = d.v_dq.topRows<3>();
+  auto a_dq = d.a_dq.topRows<3>();
+  auto a_dv = d.a_dv.topRows<3>();
+  auto J = d.a_da.topRows<3>();  // ∂a/∂(dv/dt) is the point Jacobian
+  pinocchio::getPointClassicAccelerationDerivatives(model, pin, joint_id_, model.frames[frame_id_].placement,
+                                                    reference_frame_, v_dq, a_dq, a_dv, J);
+  auto dq = da0_dx.leftCols(nv);
+  auto dv = da0_dx.rightCols(nv);
+  dq = a_dq;
+  dv = a_dv;
   if (gains_[0] != 0.) {
-    // d(oRfᵀ (p − p_ref)) = Jlin dq + [oRfᵀ(p − p_ref)]× Jang dq
-    const Eigen::Matrix3d dp_skew = pinocchio::skew(d.dp_local);
-    dq.noalias() += gains_[0] * d.fJf.topRows<3>();
-    dq.noalias() += gains_[0] * dp_skew * d.fJf.bottomRows<3>();
+    if (reference_frame_ == pinocchio::LOCAL) {
+      // d(oRfᵀ (p − p_ref)) = Jlin dq + [oRfᵀ(p − p_ref)]× Jang dq
+      dq.noalias() += gains_[0] * d.fJf.topRows<3>();
+      dq.noalias() += gains_[0] * pinocchio::skew(d.dp_local) * d.fJf.bottomRows<3>();
+    } else {
+      dq.noalias() += gains_[0] * J;  // d(p − p_ref) = J dq
+    }
   }
   if (gains_[1] != 0.) {
-    dq.noalias() += gains_[1] * d.v_dq.topRows<3>();
-    dv.noalias() += gains_[1] * d.fJf.topRows<3>();
-  }
-  if (!local) {
-    // the constraint value at the actual acceleration (data now at (q, v, a))
-    auto c = d.c_local.head<3>();
-    c = pinocchio::getFrameClassicalAcceleration(model, pin, frame_id_, pinocchio::LOCAL).linear();
-    if (gains_[0] != 0.) c += gains_[0] * d.dp_local;
-    if (gains_[1] != 0.) c += gains_[1] * d.v.linear();
-    rotate_derivative(d, pin, d.dlocal_dx.topRows<3>(), da0_dx);
+    dq.noalias() += gains_[1] * v_dq;
+    dv.noalias() += gains_[1] * J;
   }
 }
 
@@ -473,7 +465,8 @@ void DifferentialActionModelFreeFwdDynamics::calcDynamicsDiff(DifferentialAction
 ConstraintKKTData::ConstraintKKTData(int nv, int nc_total, int ncols)
     : Jc(MatrixXd::Zero(nc_total, nv)), W(MatrixXd::Zero(nv, nc_total)), sqrt_Dinv(VectorXd::Zero(nv)),
       schur(MatrixXd::Zero(nc_total, nc_total)), drift(VectorXd::Zero(nc_total)), lambda(VectorXd::Zero(nc_total)),
-      dconstraint_dx(MatrixXd::Zero(nc_total, 2 * nv)), rhs(MatrixXd::Zero(nv, ncols)), Mfactor(MatrixXd::Zero(nv, nv)),
+      dconstraint_dx(MatrixXd::Zero(nc_total, 2 * nv)), rhs(MatrixXd::Zero(nv, ncols)), Minv(MatrixXd::Zero(nv, nv)),
+      Sinv(MatrixXd::Zero(nc_total, nc_total)), SinvJc(MatrixXd::Zero(nc_total, nv)),
       dlambda(MatrixXd::Zero(nc_total, ncols)) {}
 
 DifferentialActionDataContactFwdDynamics::DifferentialActionDataContactFwdDynamics(
@@ -598,27 +591,30 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
     // eq. 3.16: [M −Jcᵀ; Jc ρI] [∂a; ∂λ] = [S ∂u − ∂RNEA/∂x; −∂(Jc a + a0)/∂x]
     //   Y = M⁻¹ [−∂RNEA/∂q, −∂RNEA/∂v, S],  ∂λ = −(Jc M⁻¹ Jcᵀ + ρ I)⁻¹ ([∂(Jc a + a0)/∂x, 0] + Jc Y),
     //   ∂a = Y + M⁻¹ Jcᵀ ∂λ
+    // All through explicit inverses, which turn the many right-hand sides into plain products:
+    // M⁻¹ from calc's sparse factor M = U D Uᵀ (same q), S⁻¹ from calc's Cholesky factor of S.
     const int ny = ndx + nu_;
-    k.rhs.leftCols(nv) = -pin.dtau_dq;
-    k.rhs.middleCols(nv, nv) = -pin.dtau_dv;
-    k.rhs.middleCols(ndx, nu_) = d.dtau_du;
-    k.rhs.middleCols(ny, nc) = k.Jc.topRows(nc).transpose();
-    // many right-hand sides: a dense Cholesky of M (upper triangle from computeRNEADerivatives) is
-    // faster than Pinocchio's sparse one column by column
-    k.Mfactor.triangularView<Eigen::Lower>() = pin.M.transpose();
-    Eigen::LLT<Eigen::Ref<MatrixXd>> llt(k.Mfactor);
-    auto rhs = k.rhs.leftCols(ny + nc);
-    llt.solveInPlace(rhs);
-    const auto Y = k.rhs.leftCols(ny);
-    const auto MinvJt = k.rhs.middleCols(ny, nc);
+    k.Minv.setIdentity();  // (cholesky::computeMinv would allocate a temporary when mirroring)
+    pinocchio::cholesky::solve(model, pin, k.Minv);
+    auto Y = k.rhs.leftCols(ny);
+    Y.leftCols(nv).noalias() = -k.Minv * pin.dtau_dq;
+    Y.middleCols(nv, nv).noalias() = -k.Minv * pin.dtau_dv;
+    Y.rightCols(nu_).noalias() = k.Minv * d.dtau_du;
     d.Fx = Y.leftCols(ndx);
     d.Fu = Y.rightCols(nu_);
     if (nc > 0) {
+      const auto Jc = k.Jc.topRows(nc);
+      auto MinvJt = k.rhs.middleCols(ny, nc);
+      MinvJt.noalias() = k.Minv * Jc.transpose();
+      auto Sinv = k.Sinv.topLeftCorner(nc, nc);
+      Sinv.setIdentity();
+      schur_solve_in_place(k, Sinv);
+      auto SinvJc = k.SinvJc.topRows(nc);
+      SinvJc.noalias() = Sinv * Jc;
       auto dl = k.dlambda.topLeftCorner(nc, ny);
-      dl.leftCols(ndx) = -k.dconstraint_dx.topRows(nc);
+      dl.leftCols(ndx).noalias() = -Sinv * k.dconstraint_dx.topRows(nc);
       dl.rightCols(nu_).setZero();
-      dl.noalias() -= k.Jc.topRows(nc) * Y;
-      schur_solve_in_place(k, dl);
+      dl.noalias() -= SinvJc * Y;
       d.Fx.noalias() += MinvJt * dl.leftCols(ndx);
       d.Fu.noalias() += MinvJt * dl.rightCols(nu_);
     }

@@ -206,6 +206,12 @@ void Robot::add_reference_configuration(const std::string& config_name, const Ve
 StateMultibody::StateMultibody(std::shared_ptr<Robot> robot)
     : State(robot ? robot->nq() : 0, robot ? robot->nv() : 0, robot ? 2 * robot->nv() : 0), robot_(std::move(robot)) {
   if (!robot_) throw std::invalid_argument("StateMultibody: robot is null");
+  const auto& m = model();
+  for (pinocchio::JointIndex j = 1; j < pinocchio::JointIndex(m.njoints); ++j) {
+    const auto& joint = m.joints[j];
+    const bool identity = joint.nv() == 1 && (joint.nq() == 1 || joint.nq() == 2);  // R or SO(2)
+    if (!identity) jdiff_dense_block_ = std::max(jdiff_dense_block_, joint.idx_v() + joint.nv());
+  }
 }
 
 VectorXd StateMultibody::zero() const {

@@ -201,6 +201,7 @@ SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions option
     dx_.push_back(VectorXd::Zero(ndx));
     Vxp_.push_back(VectorXd::Zero(ndx));
   }
+  int max_ndx = ndx_at(T), max_nu = 0;
   for (std::size_t t = 0; t < T; ++t) {
     const int ndx = ndx_at(t), nu = models[t]->nu();
     Qx_.push_back(VectorXd::Zero(ndx));
@@ -208,14 +209,14 @@ SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions option
     du_.push_back(VectorXd::Zero(nu));
     du_lb_.push_back(VectorXd::Zero(nu));
     du_ub_.push_back(VectorXd::Zero(nu));
-    Qxx_.push_back(MatrixXd::Zero(ndx, ndx));
-    Qux_.push_back(MatrixXd::Zero(nu, ndx));
-    Quu_.push_back(MatrixXd::Zero(nu, nu));
-    FxTVxx_.push_back(MatrixXd::Zero(ndx, ndx_at(t + 1)));
-    FuTVxx_.push_back(MatrixXd::Zero(nu, ndx_at(t + 1)));
-    Quu_llt_.emplace_back(nu);
     qp_.emplace_back(nu);
+    max_ndx = std::max({max_ndx, ndx, ndx_at(t + 1)});
+    max_nu = std::max(max_nu, nu);
   }
+  riccati_.FxTVxx = MatrixXd::Zero(max_ndx, max_ndx);
+  riccati_.FuTVxx = MatrixXd::Zero(max_nu, std::max(max_ndx, max_nu));
+  riccati_.Qux = MatrixXd::Zero(max_nu, max_ndx);
+  riccati_.Quu = MatrixXd::Zero(max_nu, max_nu);
   xnext_ = problem_->x0();
 }
 
@@ -232,9 +233,13 @@ void SolverDDP::computeGaps() {
 }
 
 bool SolverDDP::evaluate(bool recalc) {
-  if (recalc || !data_current_) cost_ = problem_->calc(xs_, us_);
+  if (recalc || !data_current_) {
+    ScopedTimer timer(timings_.calc);
+    cost_ = problem_->calc(xs_, us_);
+  }
   data_current_ = true;
   if (!std::isfinite(cost_)) return false;
+  ScopedTimer timer(timings_.calc_diff);
   problem_->calcDiff(xs_, us_);
   computeGaps();
   if (is_feasible_ || gap_norm_ == 0.) {
@@ -250,12 +255,14 @@ void SolverDDP::clampControl(std::size_t t, VecOut u) const {
   if (options_.box && m->has_control_bounds()) u = u.cwiseMax(m->u_lb()).cwiseMin(m->u_ub());
 }
 
-static void symmetrize(MatrixXd& M) {
-  for (Eigen::Index i = 0; i < M.rows(); ++i)
-    for (Eigen::Index j = i + 1; j < M.cols(); ++j) M(i, j) = M(j, i) = 0.5 * (M(i, j) + M(j, i));
+/// Upper triangle ← lower triangle (the Riccati products fill the lower one only).
+template <class Mat>
+static void mirror_lower(Mat&& M) {
+  M.template triangularView<Eigen::StrictlyUpper>() = M.transpose();
 }
 
 bool SolverDDP::backwardPass() {
+  ScopedTimer timer(timings_.backward);
   const std::size_t T = problem_->T();
   const auto& models = problem_->running_models();
   const auto& datas = problem_->running_datas();
@@ -266,26 +273,30 @@ bool SolverDDP::backwardPass() {
   stop_ = 0.;
   for (long t = long(T) - 1; t >= 0; --t) {
     const ActionData& d = *datas[std::size_t(t)];
-    const int nu = models[std::size_t(t)]->nu();
+    const int nu = models[std::size_t(t)]->nu(), ndx = int(d.Fx.cols()), ndx_next = int(d.Fx.rows());
+    // Q-function blocks live in one workspace shared by all nodes: it stays in cache
+    auto FxTVxx = riccati_.FxTVxx.topLeftCorner(ndx, ndx_next);
     // V'x at the end of the gap: Vx' + Vxx' f̄' (gaps are zero when feasible)
     Vxp_[t + 1] = Vx_[t + 1];
     if (!is_feasible_) Vxp_[t + 1].noalias() += Vxx_[t + 1] * fs_[t + 1];
-    FxTVxx_[t].noalias() = d.Fx.transpose() * Vxx_[t + 1];
-    Qxx_[t] = d.Lxx;
-    Qxx_[t].noalias() += FxTVxx_[t] * d.Fx;
+    FxTVxx.noalias() = d.Fx.transpose() * Vxx_[t + 1];
+    Vxx_[t] = d.Lxx;  // Vxx = Qxx + (feedback terms), built in place
+    Vxx_[t].triangularView<Eigen::Lower>() += FxTVxx * d.Fx;  // symmetric: lower half only
     Qx_[t] = d.Lx;
     Qx_[t].noalias() += d.Fx.transpose() * Vxp_[t + 1];
     Vx_[t] = Qx_[t];
-    Vxx_[t] = Qxx_[t];
     if (nu > 0) {
-      FuTVxx_[t].noalias() = d.Fu.transpose() * Vxx_[t + 1];
-      Qux_[t] = d.Lxu.transpose();
-      Qux_[t].noalias() += FuTVxx_[t] * d.Fx;
-      Quu_[t] = d.Luu;
-      Quu_[t].noalias() += FuTVxx_[t] * d.Fu;
+      auto FuTVxx = riccati_.FuTVxx.topLeftCorner(nu, ndx_next);
+      auto Qux = riccati_.Qux.topLeftCorner(nu, ndx);
+      auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
+      FuTVxx.noalias() = d.Fu.transpose() * Vxx_[t + 1];
+      Qux = d.Lxu.transpose();
+      Qux.noalias() += FuTVxx * d.Fx;
+      Quu = d.Luu;
+      Quu.noalias() += FuTVxx * d.Fu;
       Qu_[t] = d.Lu;
       Qu_[t].noalias() += d.Fu.transpose() * Vxp_[t + 1];
-      Quu_[t].diagonal().array() += reg_;
+      Quu.diagonal().array() += reg_;
       const auto& m = *models[std::size_t(t)];
       if (options_.box && m.has_control_bounds()) {
         // k = argmin ½ kᵀQuu k + Quᵀk  s.t.  lb − u ≤ k ≤ ub − u  (projected Newton), K = 0 on clamped rows
@@ -293,37 +304,38 @@ bool SolverDDP::backwardPass() {
         du_lb_[t] = m.u_lb() - us_[t];
         du_ub_[t] = m.u_ub() - us_[t];
         BoxQP& qp = qp_[std::size_t(t)];
-        if (!qp.solve(Quu_[t], Qu_[t], du_lb_[t], du_ub_[t], k_[t])) return false;
-        qp.feedback(Qux_[t], K_[t]);
+        if (!qp.solve(Quu, Qu_[t], du_lb_[t], du_ub_[t], k_[t])) return false;
+        qp.feedback(Qux, K_[t]);
         // stop: projected gradient at the current controls (bounds that Qu pushes against drop out)
         for (int i = 0; i < nu; ++i) {
           const bool pushed = (du_lb_[t][i] >= 0. && Qu_[t][i] > 0.) || (du_ub_[t][i] <= 0. && Qu_[t][i] < 0.);
           if (!pushed) stop_ += Qu_[t][i] * Qu_[t][i];
         }
-        // general value update for any (K, k): Vx = Qx + Kᵀ Quu k + Kᵀ Qu + Quxᵀ k, Vxx = Qxx + Kᵀ Quu K + Kᵀ Qux + Quxᵀ K
-        du_[t].noalias() = Quu_[t] * k_[t];
+        // general value update for any (K, k): Vx = Qx + Kᵀ Quu k + Kᵀ Qu + Quxᵀ k,
+        // Vxx = Qxx + Kᵀ (Quu K + Qux) + Quxᵀ K
+        du_[t].noalias() = Quu * k_[t];
         du_[t] += Qu_[t];
         Vx_[t].noalias() += K_[t].transpose() * du_[t];
-        Vx_[t].noalias() += Qux_[t].transpose() * k_[t];
-        FuTVxx_[t].noalias() = Quu_[t] * K_[t];
-        FuTVxx_[t] += Qux_[t];
-        Vxx_[t].noalias() += K_[t].transpose() * FuTVxx_[t];
-        Vxx_[t].noalias() += Qux_[t].transpose() * K_[t];
+        Vx_[t].noalias() += Qux.transpose() * k_[t];
+        auto QuuK_Qux = riccati_.FuTVxx.topLeftCorner(nu, ndx);  // FuᵀVxx' is no longer needed
+        QuuK_Qux.noalias() = Quu * K_[t];
+        QuuK_Qux += Qux;
+        Vxx_[t].triangularView<Eigen::Lower>() += K_[t].transpose() * QuuK_Qux;
+        Vxx_[t].triangularView<Eigen::Lower>() += Qux.transpose() * K_[t];
       } else {
-        Eigen::LLT<MatrixXd>& llt = Quu_llt_[std::size_t(t)];
-        llt.compute(Quu_[t]);
+        Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Quu);  // in place
         if (llt.info() != Eigen::Success) return false;
         // k = −Quu⁻¹ Qu, K = −Quu⁻¹ Qux;  Vx = Qx + Quxᵀ k, Vxx = Qxx + Quxᵀ K
         k_[t] = -Qu_[t];
         llt.solveInPlace(k_[t]);
-        K_[t] = -Qux_[t];
+        K_[t] = -Qux;
         llt.solveInPlace(K_[t]);
         stop_ += Qu_[t].squaredNorm();
-        Vx_[t].noalias() += Qux_[t].transpose() * k_[t];
-        Vxx_[t].noalias() += Qux_[t].transpose() * K_[t];
+        Vx_[t].noalias() += Qux.transpose() * k_[t];
+        Vxx_[t].triangularView<Eigen::Lower>() += Qux.transpose() * K_[t];
       }
     }
-    symmetrize(Vxx_[t]);
+    mirror_lower(Vxx_[t]);
     Vxx_[t].diagonal().array() += reg_;
     if (!Vx_[t].allFinite() || !Vxx_[t].allFinite()) return false;
   }
@@ -331,6 +343,7 @@ bool SolverDDP::backwardPass() {
 }
 
 void SolverDDP::expectedImprovement() {
+  ScopedTimer timer(timings_.backward);
   // Linear rollout of the full step: δx₀ = f̄₀, δuᵢ = kᵢ + Kᵢ δxᵢ, δxᵢ₊₁ = Fx δxᵢ + Fu δuᵢ + f̄ᵢ₊₁.
   // The FDDP step of length α is α (δx, δu) on this model, so ΔJ(α) = α d1 + ½ α² d2 with
   // d1 = Σ ℓxᵀδx + ℓuᵀδu, d2 = Σ δxᵀℓxx δx + 2 δxᵀℓxu δu + δuᵀℓuu δu.
@@ -359,6 +372,8 @@ void SolverDDP::expectedImprovement() {
 }
 
 double SolverDDP::forwardPass(double alpha) {
+  ScopedTimer timer(timings_.forward);
+  ++timings_.forward_passes;
   const std::size_t T = problem_->T();
   const auto& models = problem_->running_models();
   const auto& datas = problem_->running_datas();
@@ -408,6 +423,7 @@ bool SolverDDP::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
   }
   for (std::size_t t = 0; t < problem_->T(); ++t) clampControl(t, us_[t]);
   reg_ = init_reg < 0. ? reg_min : std::max(init_reg, reg_min);
+  timings_ = SolverTimings();
   iter_ = 0;
   step_ = 0.;
   data_current_ = false;

@@ -32,6 +32,13 @@ class Residual {
   void calc(ResidualData& data, const VecRef& x) const { calc(data, x, u_zero_); }
   void calcDiff(ResidualData& data, const VecRef& x) const { calcDiff(data, x, u_zero_); }
   virtual std::shared_ptr<ResidualData> createData(DataCollector* shared) const;
+  /// Gauss–Newton terms under a diagonal activation Hessian Arr: Lx += w Rxᵀ Ar, Lxx += w Rxᵀ Arr Rx
+  /// and the same in u (scratch: nr × ndx). Residuals with structured Jacobians add them cheaply and
+  /// return true; the default returns false and the cost sum uses the dense Jacobians.
+  virtual bool addDiagonalGaussNewton(const ResidualData&, double /*w*/, const VecRef& /*Ar*/, const MatrixXd& /*Arr*/,
+                                      MatOut /*scratch*/, VecOut /*Lx*/, VecOut /*Lu*/, MatOut /*Lxx*/, MatOut /*Luu*/) const {
+    return false;
+  }
 
   const std::shared_ptr<State>& state() const { return state_; }
   int nr() const { return nr_; }
@@ -54,6 +61,9 @@ class ResidualState : public Residual {
   const VectorXd& reference() const { return reference_; }
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
+  /// Rx = blockdiag(D, I) (State::jdiff_dense_block): only D enters the products.
+  bool addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr, MatOut scratch,
+                              VecOut Lx, VecOut Lu, MatOut Lxx, MatOut Luu) const override;
 
  private:
   VectorXd reference_;
@@ -67,6 +77,9 @@ class ResidualControl : public Residual {
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
+  /// Ru = I: Lu += w Ar, Luu += w Arr.
+  bool addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr, MatOut scratch,
+                              VecOut Lx, VecOut Lu, MatOut Lxx, MatOut Luu) const override;
 
  private:
   VectorXd reference_;

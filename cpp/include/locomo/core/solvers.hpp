@@ -9,6 +9,7 @@
 #pragma once
 
 #include <Eigen/Cholesky>
+#include <chrono>
 #include <functional>
 #include <limits>
 #include <vector>
@@ -21,6 +22,23 @@ enum class SolverStatus { not_started, converged, max_iterations, line_search_fa
 const char* to_string(SolverStatus status);
 
 class Solver;
+
+/// Wall time spent in each phase of the last solve, in seconds (for profiling).
+struct SolverTimings {
+  double calc = 0., calc_diff = 0., backward = 0., forward = 0.;
+  int forward_passes = 0;
+};
+
+/// Adds the wall time of its scope to a counter.
+class ScopedTimer {
+ public:
+  explicit ScopedTimer(double& total) : total_(total), start_(std::chrono::steady_clock::now()) {}
+  ~ScopedTimer() { total_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
+
+ private:
+  double& total_;
+  std::chrono::steady_clock::time_point start_;
+};
 
 /// Called once before the first iteration and after every iteration.
 class Callback {
@@ -72,6 +90,7 @@ class Solver {
   SolverStatus status() const { return status_; }
   const std::string& status_message() const { return status_message_; }
   bool is_feasible() const { return is_feasible_; }
+  const SolverTimings& timings() const { return timings_; }
 
   void set_callbacks(std::vector<std::shared_ptr<Callback>> callbacks) { callbacks_ = std::move(callbacks); }
   const std::vector<std::shared_ptr<Callback>>& callbacks() const { return callbacks_; }
@@ -97,6 +116,7 @@ class Solver {
   SolverStatus status_ = SolverStatus::not_started;
   std::string status_message_ = "not started";
   std::vector<std::shared_ptr<Callback>> callbacks_;
+  SolverTimings timings_;
 };
 
 /// Projected-Newton QP  min ½ xᵀHx + qᵀx  s.t. lb ≤ x ≤ ub, preallocated for n variables.
@@ -157,8 +177,10 @@ class SolverDDP : public Solver {
 
   DDPOptions options_;
   std::vector<VectorXd> xs_try_, us_try_, Vx_, Qx_, Qu_, dx_, du_, du_lb_, du_ub_, Vxp_;
-  std::vector<MatrixXd> Vxx_, Qxx_, Qux_, Quu_, FxTVxx_, FuTVxx_;
-  std::vector<Eigen::LLT<MatrixXd>> Quu_llt_;
+  std::vector<MatrixXd> Vxx_;
+  struct RiccatiWorkspace {  // Q-function blocks of the node being processed (largest node size)
+    MatrixXd FxTVxx, FuTVxx, Qux, Quu;
+  } riccati_;
   std::vector<BoxQP> qp_;
   VectorXd xnext_;
   double d1_ = 0., d2_ = 0., cost_try_ = 0.;

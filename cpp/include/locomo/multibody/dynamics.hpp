@@ -57,7 +57,8 @@ struct ConstraintKKTData {
   VectorXd drift, lambda;      // nc_total
   MatrixXd dconstraint_dx;     // nc_total × ndx: ∂(constraint)/∂x
   MatrixXd rhs;                // nv × ncols: right-hand sides of the derivative solve (last nc_total: Jcᵀ)
-  MatrixXd Mfactor;            // nv × nv: dense Cholesky factor of M (lower triangle), for many right-hand sides
+  MatrixXd Minv;               // nv × nv: M⁻¹, for the many right-hand sides of the derivatives
+  MatrixXd Sinv, SinvJc;       // (Jc M⁻¹ Jcᵀ + ρ I)⁻¹ and its product with Jc
   MatrixXd dlambda;            // nc_total × ncols
   std::vector<pinocchio::Force> fext;  // per joint (LOCAL)
 };
