@@ -43,8 +43,8 @@ void bind_core(nb::module_& m) {
       .def_prop_ro("ndx", &State::ndx)
       .def_prop_ro("nq", &State::nq)
       .def_prop_ro("nv", &State::nv)
-      .def_prop_ro("jdiff_dense_block", &State::jdiff_dense_block,
-                   "k such that Jdiff(x0, x1, 'second') = blockdiag(D (k × k), I)")
+      .def_prop_ro("dense_jacobian_block", &State::dense_jacobian_block,
+                   "k such that Jdiff(x0, x1, 'second') and Jintegrate are blockdiag(D (k × k), ±I)")
       .def("zero", &State::zero)
       .def("rand", &State::rand)
       .def("integrate", [](const State& s, const VecRef& x, const VecRef& dx) {

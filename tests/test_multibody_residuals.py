@@ -532,10 +532,10 @@ def test_bad_input():
 
 @pytest.mark.parametrize("name", ["anymal", "talos", "icub", "solo12"])
 def test_state_difference_jacobian_structure(name):
-    """Jdiff(x0, x1, second) = blockdiag(D, I) with D of size jdiff_dense_block (the free-flyer): the
+    """Jdiff(x0, x1, second) = blockdiag(D, I) with D of size dense_jacobian_block (the free-flyer): the
     state costs rely on it to skip products."""
     _, state, _ = setup(name) if name in ROBOTS else (None, locomo.StateMultibody(robots.load(name)), None)
-    k = state.jdiff_dense_block
+    k = state.dense_jacobian_block
     assert k == 6  # floating base, all other joints 1-dof
     for _ in range(5):
         J = state.Jdiff(state.rand(), state.rand(), "second")

@@ -133,7 +133,7 @@ void ResidualState::calcDiff(ResidualData& d, const VecRef& x, const VecRef&) co
 }
 bool ResidualState::addDiagonalGaussNewton(const ResidualData& d, double w, const VecRef& Ar, const MatrixXd& Arr,
                                            MatOut scratch, VecOut Lx, VecOut, MatOut Lxx, MatOut) const {
-  const int k = state_->jdiff_dense_block(), n = nr_ - k;
+  const int k = state_->dense_jacobian_block(), n = nr_ - k;
   const auto D = d.Rx.topLeftCorner(k, k);
   auto arrD = scratch.topLeftCorner(k, k);
   const auto arr = Arr.diagonal();
@@ -435,23 +435,30 @@ void IntegratedActionModelEuler::calcDiff(ActionData& data, const VecRef& x, con
   const int nv = state_->nv();
   differential_->calcDiff(*d.differential, x, u);
   const auto& dd = *d.differential;
-  // ∂dx/∂x = [dt [0 I] + dt² ∂a/∂x; dt ∂a/∂x],  ∂dx/∂u = [dt² ∂a/∂u; dt ∂a/∂u]
-  d.dx_dx.topRows(nv) = dd.Fx * (dt_ * dt_);
-  d.dx_dx.topRightCorner(nv, nv).diagonal().array() += dt_;
-  d.dx_dx.bottomRows(nv) = dd.Fx * dt_;
-  d.dx_du.topRows(nv) = dd.Fu * (dt_ * dt_);
-  d.dx_du.bottomRows(nv) = dd.Fu * dt_;
   state_->Jintegrate(x, d.dx, d.Jx, Argument::first);
   state_->Jintegrate(x, d.dx, d.Jdx, Argument::second);
   if (state_->split_tangent()) {
-    // Jx = [[Jx_q, 0], [0, I]], Jdx = [[Jdx_q, 0], [0, I]]: only the q rows need products
-    d.Fx.topRows(nv).noalias() = d.Jdx.topLeftCorner(nv, nv) * d.dx_dx.topRows(nv);
+    // Jx = [[Jx_q, 0], [0, I]], Jdx = [[Jdx_q, 0], [0, I]] with Jdx_q = blockdiag(D, I) (D: k × k):
+    //   Fx = [[Jx_q, dt Jdx_q] + dt² Jdx_q ∂a/∂x; [0, I] + dt ∂a/∂x],  Fu = [dt² Jdx_q ∂a/∂u; dt ∂a/∂u]
+    const int k = state_->dense_jacobian_block();
+    const double dt2 = dt_ * dt_;
+    const auto D = d.Jdx.topLeftCorner(k, k);
+    d.Fx.topRows(k).noalias() = dt2 * D * dd.Fx.topRows(k);
+    d.Fx.middleRows(k, nv - k) = dt2 * dd.Fx.bottomRows(nv - k);
     d.Fx.topLeftCorner(nv, nv) += d.Jx.topLeftCorner(nv, nv);
-    d.Fx.bottomRows(nv) = d.dx_dx.bottomRows(nv);
+    d.Fx.topRightCorner(nv, nv) += dt_ * d.Jdx.topLeftCorner(nv, nv);
+    d.Fx.bottomRows(nv) = dt_ * dd.Fx;
     d.Fx.bottomRightCorner(nv, nv).diagonal().array() += 1.;
-    d.Fu.topRows(nv).noalias() = d.Jdx.topLeftCorner(nv, nv) * d.dx_du.topRows(nv);
-    d.Fu.bottomRows(nv) = d.dx_du.bottomRows(nv);
+    d.Fu.topRows(k).noalias() = dt2 * D * dd.Fu.topRows(k);
+    d.Fu.middleRows(k, nv - k) = dt2 * dd.Fu.bottomRows(nv - k);
+    d.Fu.bottomRows(nv) = dt_ * dd.Fu;
   } else {
+    // ∂dx/∂x = [dt [0 I] + dt² ∂a/∂x; dt ∂a/∂x],  ∂dx/∂u = [dt² ∂a/∂u; dt ∂a/∂u]
+    d.dx_dx.topRows(nv) = dd.Fx * (dt_ * dt_);
+    d.dx_dx.topRightCorner(nv, nv).diagonal().array() += dt_;
+    d.dx_dx.bottomRows(nv) = dd.Fx * dt_;
+    d.dx_du.topRows(nv) = dd.Fu * (dt_ * dt_);
+    d.dx_du.bottomRows(nv) = dd.Fu * dt_;
     d.Fx = d.Jx;
     d.Fx.noalias() += d.Jdx * d.dx_dx;
     d.Fu.noalias() = d.Jdx * d.dx_du;

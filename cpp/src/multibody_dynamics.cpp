@@ -457,7 +457,10 @@ void DifferentialActionModelFreeFwdDynamics::calcDynamicsDiff(DifferentialAction
   // ∂a/∂q, ∂a/∂v and M⁻¹ (Carpentier & Mansard 2018); ∂a/∂u = M⁻¹ S
   pinocchio::computeABADerivatives(model, d.pinocchio, q, v, d.tau, d.Fx.leftCols(nv), d.Fx.rightCols(nv),
                                    d.pinocchio.Minv);
-  d.Fu.noalias() = d.pinocchio.Minv * d.dtau_du;
+  if (actuation_->selects_last_joints())
+    d.Fu = d.pinocchio.Minv.rightCols(nu_);  // S = [0; I]
+  else
+    d.Fu.noalias() = d.pinocchio.Minv * d.dtau_du;
   pinocchio::jacobianCenterOfMass(model, d.pinocchio, false);
 }
 
@@ -594,12 +597,14 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
     // All through explicit inverses, which turn the many right-hand sides into plain products:
     // M⁻¹ from calc's sparse factor M = U D Uᵀ (same q), S⁻¹ from calc's Cholesky factor of S.
     const int ny = ndx + nu_;
-    k.Minv.setIdentity();  // (cholesky::computeMinv would allocate a temporary when mirroring)
-    pinocchio::cholesky::solve(model, pin, k.Minv);
+    pinocchio::cholesky::computeMinv(model, pin, k.Minv);
     auto Y = k.rhs.leftCols(ny);
     Y.leftCols(nv).noalias() = -k.Minv * pin.dtau_dq;
     Y.middleCols(nv, nv).noalias() = -k.Minv * pin.dtau_dv;
-    Y.rightCols(nu_).noalias() = k.Minv * d.dtau_du;
+    if (actuation_->selects_last_joints())
+      Y.rightCols(nu_) = k.Minv.rightCols(nu_);  // S = [0; I]
+    else
+      Y.rightCols(nu_).noalias() = k.Minv * d.dtau_du;
     d.Fx = Y.leftCols(ndx);
     d.Fu = Y.rightCols(nu_);
     if (nc > 0) {

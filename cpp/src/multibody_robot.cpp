@@ -210,7 +210,7 @@ StateMultibody::StateMultibody(std::shared_ptr<Robot> robot)
   for (pinocchio::JointIndex j = 1; j < pinocchio::JointIndex(m.njoints); ++j) {
     const auto& joint = m.joints[j];
     const bool identity = joint.nv() == 1 && (joint.nq() == 1 || joint.nq() == 2);  // R or SO(2)
-    if (!identity) jdiff_dense_block_ = std::max(jdiff_dense_block_, joint.idx_v() + joint.nv());
+    if (!identity) dense_jacobian_block_ = std::max(dense_jacobian_block_, joint.idx_v() + joint.nv());
   }
 }
 
@@ -262,6 +262,9 @@ Actuation::Actuation(std::shared_ptr<StateMultibody> state, const MatRef& select
     : state_(std::move(state)), S_(selection) {
   if (!state_) throw std::invalid_argument("Actuation: state is null");
   check_size("actuation selection rows", selection.rows(), state_->nv());
+  const long nu = selection.cols(), nv = selection.rows();
+  selects_last_joints_ = nu <= nv && selection.topRows(nv - nu).isZero(0.) &&
+                         selection.bottomRows(nu).isIdentity(0.);
 }
 std::shared_ptr<Actuation> Actuation::floatingBase(std::shared_ptr<StateMultibody> state) {
   if (!state || !state->robot()->floating_base())

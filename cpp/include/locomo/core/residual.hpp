@@ -61,7 +61,7 @@ class ResidualState : public Residual {
   const VectorXd& reference() const { return reference_; }
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
-  /// Rx = blockdiag(D, I) (State::jdiff_dense_block): only D enters the products.
+  /// Rx = blockdiag(D, I) (State::dense_jacobian_block): only D enters the products.
   bool addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr, MatOut scratch,
                               VecOut Lx, VecOut Lu, MatOut Lxx, MatOut Luu) const override;
 

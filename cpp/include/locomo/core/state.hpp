@@ -31,9 +31,10 @@ class State {
   /// block diagonal [[J_q, 0], [0, ±I]]; integrators then skip the zero blocks.
   virtual bool split_tangent() const { return false; }
 
-  /// Jdiff(x0, x1, second) = blockdiag(D, I): only its leading k × k block D depends on the states,
-  /// k = jdiff_dense_block() (ndx when nothing is known). Costs on the state use it to skip products.
-  virtual int jdiff_dense_block() const { return ndx_; }
+  /// Jdiff(x0, x1, second) and both Jintegrate blocks are blockdiag(D, ±I): only a leading k × k block
+  /// D depends on the states, k = dense_jacobian_block() (ndx when nothing is known). Costs and
+  /// integrators use it to skip products.
+  virtual int dense_jacobian_block() const { return ndx_; }
 
   /// Throws unless x has size nx and is finite.
   void check_state(std::string_view name, const VecRef& x) const { check_vector(name, x, nx_); }
@@ -55,7 +56,7 @@ class StateVector : public State {
   void Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const override;
   void Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const override;
   bool split_tangent() const override { return true; }  // the Jacobians are ±identity
-  int jdiff_dense_block() const override { return 0; }
+  int dense_jacobian_block() const override { return 0; }
 };
 
 }  // namespace locomo

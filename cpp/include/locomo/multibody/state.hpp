@@ -20,13 +20,13 @@ class StateMultibody : public State {
   void Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const override;
   void Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const override;
   bool split_tangent() const override { return true; }  // v ∈ R^nv, independent of q
-  /// The joints up to the last one whose difference Jacobian is not the identity (the free-flyer's
-  /// SE(3) block; 1-dof joints, bounded or not, have ∂(q1 ⊖ q0)/∂q1 = 1).
-  int jdiff_dense_block() const override { return jdiff_dense_block_; }
+  /// The joints up to the last one whose difference / integration Jacobians are not the identity (the
+  /// free-flyer's SE(3) block; 1-dof joints, bounded or not, have unit Jacobians).
+  int dense_jacobian_block() const override { return dense_jacobian_block_; }
 
  private:
   std::shared_ptr<Robot> robot_;
-  int jdiff_dense_block_ = 0;
+  int dense_jacobian_block_ = 0;
 };
 
 /// Actuation τ = S u, S constant (nv × nu): a floating base leaves the 6 root coordinates unactuated,
@@ -40,10 +40,13 @@ class Actuation {
   const MatrixXd& selection() const { return S_; }
   const std::shared_ptr<StateMultibody>& state() const { return state_; }
   void calc(VecOut tau, const VecRef& u) const { tau.noalias() = S_ * u; }
+  /// S = [0; I]: u drives the last nu velocity coordinates (floating base, full actuation).
+  bool selects_last_joints() const { return selects_last_joints_; }
 
  private:
   std::shared_ptr<StateMultibody> state_;
   MatrixXd S_;
+  bool selects_last_joints_ = false;
 };
 
 }  // namespace locomo
