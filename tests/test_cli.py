@@ -21,6 +21,10 @@ def test_solve_writes_results(tmp_path, capsys):
     assert "iter" in out and "converged" in out and "ms/iteration" in out
     summary = json.loads((tmp_path / "unicycle.json").read_text())
     assert summary["converged"] and summary["iterations"] > 1 and summary["gaps"] == 0.0
+    phases = summary["phase_times_s"]
+    assert all(phases[p] > 0 for p in ("calc", "calc_diff", "backward", "forward"))
+    assert sum(phases[p] for p in ("calc", "calc_diff", "backward", "forward")) <= summary["wall_time_s"]
+    assert phases["forward_passes"] >= summary["iterations"]
     data = np.load(tmp_path / "unicycle.npz", allow_pickle=True)
     assert data["xs"].shape == (31, 3)
     assert data["us"].shape == (30, 2)

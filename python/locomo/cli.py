@@ -76,6 +76,7 @@ def solve(args):
         "threads": args.threads,
         "wall_time_s": wall,
         "ms_per_iteration": 1e3 * wall / iters,
+        "phase_times_s": dict(solver.timings),
     }
     os.makedirs(args.out, exist_ok=True)
     arrays = {
@@ -95,6 +96,10 @@ def solve(args):
     print(f"\n{'converged' if converged else 'NOT converged'} ({solver.status}: {solver.status_message})")
     print(f"iterations {solver.iter}, cost {solver.cost:.8g}, gaps {solver.gap_norm:.2e}, "
           f"wall {wall:.3f} s, {summary['ms_per_iteration']:.2f} ms/iteration")
+    t = solver.timings
+    print("per iteration: " + ", ".join(f"{phase} {1e3 * t[phase] / iters:.2f} ms"
+                                        for phase in ("calc", "calc_diff", "backward", "forward")) +
+          f" ({t['forward_passes']} forward passes in all)")
     print(f"wrote {os.path.join(args.out, sc.name)}.npz and .json")
     return 0 if converged else 1
 
