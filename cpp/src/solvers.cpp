@@ -271,6 +271,7 @@ bool SolverDDP::backwardPass() {
   Vxx_[T] = dT.Lxx;
   Vxx_[T].diagonal().array() += reg_;
   stop_ = 0.;
+  const int nthreads = problem_->nthreads();
   for (long t = long(T) - 1; t >= 0; --t) {
     const ActionData& d = *datas[std::size_t(t)];
     const int nu = models[std::size_t(t)]->nu(), ndx = int(d.Fx.cols()), ndx_next = int(d.Fx.rows());
@@ -279,21 +280,32 @@ bool SolverDDP::backwardPass() {
     // V'x at the end of the gap: Vx' + Vxx' f̄' (gaps are zero when feasible)
     Vxp_[t + 1] = Vx_[t + 1];
     if (!is_feasible_) Vxp_[t + 1].noalias() += Vxx_[t + 1] * fs_[t + 1];
-    FxTVxx.noalias() = d.Fx.transpose() * Vxx_[t + 1];
-    Vxx_[t] = d.Lxx;  // Vxx = Qxx + (feedback terms), built in place
-    Vxx_[t].triangularView<Eigen::Lower>() += FxTVxx * d.Fx;  // symmetric: lower half only
+    auto FuTVxx = riccati_.FuTVxx.topLeftCorner(nu, ndx_next);
+    auto Qux = riccati_.Qux.topLeftCorner(nu, ndx);
+    auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
+    // Qxx and (Qux, Quu) are independent products: on two threads for large nodes (humanoids)
+    const bool split = nthreads > 1 && ndx >= 48 && nu > 0;
+#pragma omp parallel sections num_threads(2) if (split)
+    {
+#pragma omp section
+      {
+        FxTVxx.noalias() = d.Fx.transpose() * Vxx_[t + 1];
+        Vxx_[t] = d.Lxx;  // Vxx = Qxx + (feedback terms), built in place
+        Vxx_[t].triangularView<Eigen::Lower>() += FxTVxx * d.Fx;  // symmetric: lower half only
+      }
+#pragma omp section
+      if (nu > 0) {
+        FuTVxx.noalias() = d.Fu.transpose() * Vxx_[t + 1];
+        Qux = d.Lxu.transpose();
+        Qux.noalias() += FuTVxx * d.Fx;
+        Quu = d.Luu;
+        Quu.noalias() += FuTVxx * d.Fu;
+      }
+    }
     Qx_[t] = d.Lx;
     Qx_[t].noalias() += d.Fx.transpose() * Vxp_[t + 1];
     Vx_[t] = Qx_[t];
     if (nu > 0) {
-      auto FuTVxx = riccati_.FuTVxx.topLeftCorner(nu, ndx_next);
-      auto Qux = riccati_.Qux.topLeftCorner(nu, ndx);
-      auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
-      FuTVxx.noalias() = d.Fu.transpose() * Vxx_[t + 1];
-      Qux = d.Lxu.transpose();
-      Qux.noalias() += FuTVxx * d.Fx;
-      Quu = d.Luu;
-      Quu.noalias() += FuTVxx * d.Fu;
       Qu_[t] = d.Lu;
       Qu_[t].noalias() += d.Fu.transpose() * Vxp_[t + 1];
       Quu.diagonal().array() += reg_;
