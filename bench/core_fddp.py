@@ -4,6 +4,8 @@ import datetime
 import os
 import sys
 
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # see run_all.py: idle BLAS threads spin
+
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))

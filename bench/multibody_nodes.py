@@ -7,6 +7,8 @@ import os
 import sys
 import time
 
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # see run_all.py: idle BLAS threads spin
+
 import numpy as np
 import pinocchio
 

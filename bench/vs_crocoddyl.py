@@ -17,6 +17,8 @@ import subprocess
 import sys
 import time
 
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # see run_all.py: idle BLAS threads spin
+
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))

@@ -371,6 +371,8 @@ void bind_core(nb::module_& m) {
       .def_prop_ro("d1", &SolverDDP::d1)
       .def_prop_ro("d2", &SolverDDP::d2)
       .def_rw("alphas", &SolverDDP::alphas)
+      .def_rw("use_structure", &SolverDDP::use_structure,
+              "structured Riccati products for Euler nodes of (q, v) states (same result, fewer flops)")
       .def_rw("th_acceptstep", &SolverDDP::th_acceptstep);
   nb::class_<SolverFDDP, SolverDDP>(m, "SolverFDDP").def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a);
   nb::class_<SolverBoxDDP, SolverDDP>(m, "SolverBoxDDP").def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a);

@@ -178,3 +178,27 @@ def test_change_x0_and_resolve():
     problem.x0 = np.array([1.0, 2.0, 0.0])
     assert solver.solve(max_iter=100)
     np.testing.assert_allclose(solver.xs[0], [1.0, 2.0, 0.0])
+
+
+@pytest.mark.parametrize("name, threads", [("anymal_trot", 1), ("talos_legs_walk", 1), ("talos_walk", 2)])
+def test_structured_riccati_equals_dense(name, threads):
+    """The structured Euler Q-function (Fx = E + B A) gives the dense backward pass's Vxx, K, k and the
+    same iterates, on contact problems with impulse nodes, at 1 and 2 threads."""
+    from locomo import scenarios
+
+    def solve(structured, max_iter):
+        sc = scenarios.build(name, knots=6) if name != "talos_walk" else scenarios.build(name, knots=5)
+        sc.problem.nthreads = threads
+        solver = locomo.SolverFDDP(sc.problem)
+        solver.use_structure = structured
+        solver.solve(sc.init_xs, sc.init_us, max_iter)
+        return solver
+
+    def close(xs, ys, tol):
+        return all(x.size == 0 or np.abs(x - y).max() <= tol * max(1.0, np.abs(y).max()) for x, y in zip(xs, ys))
+
+    a, b = solve(True, 0), solve(False, 0)  # one backward pass at the warm start
+    assert close(a.Vxx, b.Vxx, 1e-10) and close(a.K, b.K, 1e-10) and close(a.k, b.k, 1e-10)
+    a, b = solve(True, 3), solve(False, 3)
+    assert a.iter == b.iter == 3
+    assert close(a.xs, b.xs, 1e-8) and a.cost == pytest.approx(b.cost, rel=1e-8)

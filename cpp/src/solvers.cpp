@@ -1,6 +1,8 @@
 // DDP, FDDP, Box-(F)DDP and the reference KKT solver (see solvers.hpp for the equations).
 #include "locomo/core/solvers.hpp"
 
+#include "locomo/core/integrator.hpp"
+
 #include <Eigen/SparseCore>
 #include <Eigen/SparseLU>
 #include <cstdio>
@@ -217,6 +219,12 @@ SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions option
   riccati_.FuTVxx = MatrixXd::Zero(max_nu, std::max(max_ndx, max_nu));
   riccati_.Qux = MatrixXd::Zero(max_nu, max_ndx);
   riccati_.Quu = MatrixXd::Zero(max_nu, max_nu);
+  const int max_nv = (max_ndx + 1) / 2;
+  riccati_.VB = MatrixXd::Zero(max_ndx, max_nv);
+  riccati_.BtW = MatrixXd::Zero(max_nv, max_ndx);
+  riccati_.BtVB = MatrixXd::Zero(max_nv, max_nv);
+  riccati_.BtVBAu = MatrixXd::Zero(max_nv, max_nu);
+  riccati_.BtVxp = VectorXd::Zero(max_nv);
   xnext_ = problem_->x0();
 }
 
@@ -261,6 +269,133 @@ static void mirror_lower(Mat&& M) {
   M.template triangularView<Eigen::StrictlyUpper>() = M.transpose();
 }
 
+void SolverDDP::denseQFunction(std::size_t t, const ActionData& d, bool two_threads) {
+  const int nu = int(d.Fu.cols()), ndx = int(d.Fx.cols()), ndx_next = int(d.Fx.rows());
+  const MatrixXd& V = Vxx_[t + 1];
+  auto FxTVxx = riccati_.FxTVxx.topLeftCorner(ndx, ndx_next);
+  auto FuTVxx = riccati_.FuTVxx.topLeftCorner(nu, ndx_next);
+  auto Qux = riccati_.Qux.topLeftCorner(nu, ndx);
+  auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
+  // Qxx = ℓxx + Fxᵀ V Fx and (Qux, Quu) are independent products
+#pragma omp parallel sections num_threads(2) if (two_threads && nu > 0)
+  {
+#pragma omp section
+    {
+      FxTVxx.noalias() = d.Fx.transpose() * V;
+      Vxx_[t] = d.Lxx;
+      Vxx_[t].triangularView<Eigen::Lower>() += FxTVxx * d.Fx;  // symmetric: lower half only
+    }
+#pragma omp section
+    if (nu > 0) {
+      FuTVxx.noalias() = d.Fu.transpose() * V;
+      Qux = d.Lxu.transpose();
+      Qux.noalias() += FuTVxx * d.Fx;
+      Quu = d.Luu;
+      Quu.noalias() += FuTVxx * d.Fu;
+    }
+  }
+  Qx_[t] = d.Lx;
+  Qx_[t].noalias() += d.Fx.transpose() * Vxp_[t + 1];
+  if (nu > 0) {
+    Qu_[t] = d.Lu;
+    Qu_[t].noalias() += d.Fu.transpose() * Vxp_[t + 1];
+  }
+}
+
+// Symplectic Euler on x = (q, v) (IntegratedActionModelEuler): with A = ∂a/∂x, Au = ∂a/∂u (the
+// differential model's Fx, Fu), Jx_q = blockdiag(Dx, I), Jdx_q = blockdiag(Ddx, I) (k × k blocks),
+//   Fx = E + B A,  Fu = B Au,  E = [[Jx_q, dt Jdx_q], [0, I]],  B = [dt² Jdx_q; dt I].
+// Products with E and B cost O(ndx²); only four dense products remain, with inner size nv:
+//   W = V Fx = V E + (V B) A,   Qxx = ℓxx + Eᵀ W + Aᵀ (Bᵀ W),
+//   Qux = ℓxuᵀ + Auᵀ (Bᵀ W),    Quu = ℓuu + Auᵀ (Bᵀ V B) Au,  and Qx, Qu through Bᵀ V'x
+// (about half the flops of the dense Fxᵀ V Fx, Fuᵀ V Fx, Fuᵀ V Fu). Identities used: the v columns
+// of W are V B / dt, the v rows of Eᵀ W are Bᵀ W / dt.
+void SolverDDP::eulerQFunction(std::size_t t, const ActionData& data, double dt, int k, bool two_threads) {
+  const auto& d = static_cast<const IntegratedActionDataEuler&>(data);
+  const int N = int(d.Fx.cols()), n = N / 2, nu = int(d.Fu.cols()), m = n - k;
+  const MatrixXd& V = Vxx_[t + 1];
+  const MatrixXd& A = d.differential->Fx;
+  const MatrixXd& Au = d.differential->Fu;
+  const auto Dx = d.Jx.topLeftCorner(k, k);
+  const auto Ddx = d.Jdx.topLeftCorner(k, k);
+  const double dt2 = dt * dt;
+  auto W = riccati_.FxTVxx.topLeftCorner(N, N);
+  auto VB = riccati_.VB.topLeftCorner(N, n);
+  auto BtW = riccati_.BtW.topLeftCorner(n, N);
+  auto Qux = riccati_.Qux.topLeftCorner(nu, N);
+  auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
+  // V B = dt² V[:, q] Jdx_q + dt V[:, v]
+  VB.leftCols(k).noalias() = dt2 * V.leftCols(k) * Ddx;
+  VB.rightCols(m) = dt2 * V.middleCols(k, m);
+  VB += dt * V.rightCols(n);
+  // W and Bᵀ W, column halves q | v on two threads (each column of Bᵀ W needs that column of W only)
+#pragma omp parallel sections num_threads(2) if (two_threads)
+  {
+#pragma omp section
+    {
+      auto Wq = W.leftCols(n);  // V[:, q] Jx_q + (V B) A[:, q]
+      Wq.leftCols(k).noalias() = V.leftCols(k) * Dx;
+      Wq.rightCols(m) = V.middleCols(k, m);
+      Wq.noalias() += VB * A.leftCols(n);
+      auto BtWq = BtW.leftCols(n);
+      BtWq.topRows(k).noalias() = dt2 * Ddx.transpose() * Wq.topRows(k);
+      BtWq.bottomRows(m) = dt2 * Wq.middleRows(k, m);
+      BtWq += dt * Wq.bottomRows(n);
+    }
+#pragma omp section
+    {
+      auto Wv = W.rightCols(n);  // V B / dt + (V B) A[:, v]
+      Wv = VB / dt;
+      Wv.noalias() += VB * A.rightCols(n);
+      auto BtWv = BtW.rightCols(n);
+      BtWv.topRows(k).noalias() = dt2 * Ddx.transpose() * Wv.topRows(k);
+      BtWv.bottomRows(m) = dt2 * Wv.middleRows(k, m);
+      BtWv += dt * Wv.bottomRows(n);
+    }
+  }
+#pragma omp parallel sections num_threads(2) if (two_threads && nu > 0)
+  {
+#pragma omp section
+    {
+      // Qxx = ℓxx + Eᵀ W + Aᵀ (Bᵀ W): Eᵀ W = [Jx_qᵀ W[q, :]; Bᵀ W / dt]
+      Vxx_[t] = d.Lxx;
+      Vxx_[t].topRows(k).noalias() += Dx.transpose() * W.topRows(k);
+      Vxx_[t].middleRows(k, m) += W.middleRows(k, m);
+      Vxx_[t].bottomRows(n) += BtW / dt;
+      Vxx_[t].triangularView<Eigen::Lower>() += A.transpose() * BtW;  // symmetric: lower half only
+    }
+#pragma omp section
+    if (nu > 0) {
+      Qux = d.Lxu.transpose();
+      Qux.noalias() += Au.transpose() * BtW;
+      // Bᵀ V B = dt² Jdx_qᵀ (V B)[q, :] + dt (V B)[v, :]
+      auto BtVB = riccati_.BtVB.topLeftCorner(n, n);
+      BtVB.topRows(k).noalias() = dt2 * Ddx.transpose() * VB.topRows(k);
+      BtVB.bottomRows(m) = dt2 * VB.middleRows(k, m);
+      BtVB += dt * VB.bottomRows(n);
+      auto BtVBAu = riccati_.BtVBAu.topLeftCorner(n, nu);
+      BtVBAu.noalias() = BtVB * Au;
+      Quu = d.Luu;
+      Quu.noalias() += Au.transpose() * BtVBAu;
+    }
+  }
+  // Qx = ℓx + Eᵀ V'x + Aᵀ (Bᵀ V'x),  Qu = ℓu + Auᵀ (Bᵀ V'x)  (V'x at the end of the gap)
+  const VectorXd& Vxp = Vxp_[t + 1];
+  auto BtVxp = riccati_.BtVxp.head(n);
+  BtVxp.head(k).noalias() = dt2 * Ddx.transpose() * Vxp.head(k);
+  BtVxp.tail(m) = dt2 * Vxp.segment(k, m);
+  BtVxp += dt * Vxp.tail(n);
+  Qx_[t] = d.Lx;
+  Qx_[t].head(k).noalias() += Dx.transpose() * Vxp.head(k);
+  Qx_[t].segment(k, m) += Vxp.segment(k, m);
+  Qx_[t].tail(n) += BtVxp / dt;
+  Qx_[t].noalias() += A.transpose() * BtVxp;
+  if (nu > 0) {
+    Qu_[t] = d.Lu;
+    Qu_[t].noalias() += Au.transpose() * BtVxp;
+  }
+}
+
 bool SolverDDP::backwardPass() {
   ScopedTimer timer(timings_.backward);
   const std::size_t T = problem_->T();
@@ -275,39 +410,23 @@ bool SolverDDP::backwardPass() {
   for (long t = long(T) - 1; t >= 0; --t) {
     const ActionData& d = *datas[std::size_t(t)];
     const int nu = models[std::size_t(t)]->nu(), ndx = int(d.Fx.cols()), ndx_next = int(d.Fx.rows());
-    // Q-function blocks live in one workspace shared by all nodes: it stays in cache
-    auto FxTVxx = riccati_.FxTVxx.topLeftCorner(ndx, ndx_next);
     // V'x at the end of the gap: Vx' + Vxx' f̄' (gaps are zero when feasible)
     Vxp_[t + 1] = Vx_[t + 1];
     if (!is_feasible_) Vxp_[t + 1].noalias() += Vxx_[t + 1] * fs_[t + 1];
-    auto FuTVxx = riccati_.FuTVxx.topLeftCorner(nu, ndx_next);
     auto Qux = riccati_.Qux.topLeftCorner(nu, ndx);
     auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
-    // Qxx and (Qux, Quu) are independent products: on two threads for large nodes (humanoids)
-    const bool split = nthreads > 1 && ndx >= 48 && nu > 0;
-#pragma omp parallel sections num_threads(2) if (split)
-    {
-#pragma omp section
-      {
-        FxTVxx.noalias() = d.Fx.transpose() * Vxx_[t + 1];
-        Vxx_[t] = d.Lxx;  // Vxx = Qxx + (feedback terms), built in place
-        Vxx_[t].triangularView<Eigen::Lower>() += FxTVxx * d.Fx;  // symmetric: lower half only
-      }
-#pragma omp section
-      if (nu > 0) {
-        FuTVxx.noalias() = d.Fu.transpose() * Vxx_[t + 1];
-        Qux = d.Lxu.transpose();
-        Qux.noalias() += FuTVxx * d.Fx;
-        Quu = d.Luu;
-        Quu.noalias() += FuTVxx * d.Fu;
-      }
-    }
-    Qx_[t] = d.Lx;
-    Qx_[t].noalias() += d.Fx.transpose() * Vxp_[t + 1];
+    // Qxx (lower triangle, in place in Vxx_[t]), Qux, Quu in a workspace shared by all nodes (it stays in
+    // cache); on two threads for large nodes (humanoids)
+    const bool two_threads = nthreads > 1 && ndx >= 48;
+    const auto* euler = dynamic_cast<const IntegratedActionModelEuler*>(models[std::size_t(t)].get());
+    const State& state = *models[std::size_t(t)]->state();
+    const bool second_order = state.split_tangent() && ndx == 2 * state.nv() && ndx_next == ndx;
+    if (use_structure && euler && second_order && dynamic_cast<const IntegratedActionDataEuler*>(&d))
+      eulerQFunction(std::size_t(t), d, euler->dt(), state.dense_jacobian_block(), two_threads);
+    else
+      denseQFunction(std::size_t(t), d, two_threads);
     Vx_[t] = Qx_[t];
     if (nu > 0) {
-      Qu_[t] = d.Lu;
-      Qu_[t].noalias() += d.Fu.transpose() * Vxp_[t + 1];
       Quu.diagonal().array() += reg_;
       const auto& m = *models[std::size_t(t)];
       if (options_.box && m.has_control_bounds()) {

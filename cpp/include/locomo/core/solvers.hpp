@@ -161,6 +161,7 @@ class SolverDDP : public Solver {
   const DDPOptions& options() const { return options_; }
 
   std::vector<double> alphas;  // line-search step lengths, 1, ½, …, 2⁻⁹
+  bool use_structure = true;   // Euler nodes of (q, v) states: structured Riccati products (eulerQFunction)
   double th_acceptstep = 0.1, th_acceptnegstep = 2., th_stepdec = 0.5, th_stepinc = 0.01, th_grad = 1e-12;
 
  protected:
@@ -180,7 +181,13 @@ class SolverDDP : public Solver {
   std::vector<MatrixXd> Vxx_;
   struct RiccatiWorkspace {  // Q-function blocks of the node being processed (largest node size)
     MatrixXd FxTVxx, FuTVxx, Qux, Quu;
+    MatrixXd VB, BtW, BtVB, BtVBAu;  // Euler nodes of (q, v) states, see eulerQFunction
+    VectorXd BtVxp;
   } riccati_;
+  /// Qx, Qu, Qxx (lower triangle, into Vxx_[t]), Qux, Quu from the dense Fx, Fu.
+  void denseQFunction(std::size_t t, const ActionData& d, bool two_threads);
+  /// The same for a symplectic-Euler node of a split (q, v) state, through the structure of its Fx, Fu.
+  void eulerQFunction(std::size_t t, const ActionData& d, double dt, int dense_block, bool two_threads);
   std::vector<BoxQP> qp_;
   VectorXd xnext_;
   double d1_ = 0., d2_ = 0., cost_try_ = 0.;
