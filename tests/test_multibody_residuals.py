@@ -571,3 +571,39 @@ def test_state_and_control_costs_gauss_newton(name):
     np.testing.assert_allclose(data.Lu, 0.1 * u, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(data.Luu, 0.1 * np.eye(nu), rtol=1e-12, atol=1e-14)
     assert np.count_nonzero(viol) > 0
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_contact_costs_gauss_newton(name):
+    """The contact residuals' Gauss–Newton terms, added through ∂λᵀ (Aᵀ Arr A) ∂λ, equal the dense
+    Σ Rxᵀ Arr Rx, Rxᵀ Arr Ru, Ruᵀ Arr Ru (quadratic and barrier activations, some rows active)."""
+    model, state, costs = contact_model(name, extra_costs=False)
+    foot = robots.feet(name)[0]
+    cone = locomo.FrictionCone(np.eye(3), 0.3, 4)
+    costs.add("cone_barrier", locomo.ResidualContactFrictionCone(state, foot, cone, model.nu), 3.0,
+              locomo.ActivationQuadraticBarrier(cone.lb, cone.ub))
+    x, u = state.rand(), np.random.randn(model.nu)
+    data = model.createData()
+    model.calc(data, x, u)
+    model.calcDiff(data, x, u)
+    Lx, Lu = np.zeros(state.ndx), np.zeros(model.nu)
+    Lxx, Lxu, Luu = np.zeros((state.ndx, state.ndx)), np.zeros((state.ndx, model.nu)), np.zeros((model.nu, model.nu))
+    active_rows = 0
+    for term in costs.names:
+        rd = locomo.cost_residual_data(costs, data.costs, term)
+        r, Rx, Ru = rd.r, rd.Rx, rd.Ru
+        w = costs[term].weight
+        if term == "cone_barrier":
+            Ar = np.minimum(r - cone.lb, 0) + np.maximum(r - cone.ub, 0)
+            arr = (Ar != 0).astype(float)
+            active_rows += int(arr.sum())
+        else:
+            Ar, arr = r, np.ones(len(r))
+        Lx += w * Rx.T @ Ar
+        Lu += w * Ru.T @ Ar
+        Lxx += w * Rx.T @ (arr[:, None] * Rx)
+        Lxu += w * Rx.T @ (arr[:, None] * Ru)
+        Luu += w * Ru.T @ (arr[:, None] * Ru)
+    assert active_rows > 0
+    for got, want in ((data.Lx, Lx), (data.Lu, Lu), (data.Lxx, Lxx), (data.Lxu, Lxu), (data.Luu, Luu)):
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())

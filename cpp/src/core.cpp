@@ -132,10 +132,12 @@ void ResidualState::calcDiff(ResidualData& d, const VecRef& x, const VecRef&) co
   state_->Jdiff(reference_, x, d.Rx, Argument::second);
 }
 bool ResidualState::addDiagonalGaussNewton(const ResidualData& d, double w, const VecRef& Ar, const MatrixXd& Arr,
-                                           MatOut scratch, VecOut Lx, VecOut, MatOut Lxx, MatOut) const {
+                                           GaussNewtonTerms out) const {
   const int k = state_->dense_jacobian_block(), n = nr_ - k;
   const auto D = d.Rx.topLeftCorner(k, k);
-  auto arrD = scratch.topLeftCorner(k, k);
+  auto arrD = out.scratch_x.topLeftCorner(k, k);
+  auto& Lx = out.Lx;
+  auto& Lxx = out.Lxx;
   const auto arr = Arr.diagonal();
   arrD.noalias() = arr.head(k).asDiagonal() * D;
   Lx.head(k).noalias() += w * D.transpose() * Ar.head(k);
@@ -152,9 +154,9 @@ ResidualControl::ResidualControl(std::shared_ptr<State> state, const VecRef& ref
 void ResidualControl::calc(ResidualData& d, const VecRef&, const VecRef& u) const { d.r = u - reference_; }
 void ResidualControl::calcDiff(ResidualData&, const VecRef&, const VecRef&) const {}
 bool ResidualControl::addDiagonalGaussNewton(const ResidualData&, double w, const VecRef& Ar, const MatrixXd& Arr,
-                                             MatOut, VecOut, VecOut Lu, MatOut, MatOut Luu) const {
-  Lu += w * Ar;
-  Luu.diagonal() += w * Arr.diagonal();
+                                             GaussNewtonTerms out) const {
+  out.Lu += w * Ar;
+  out.Luu.diagonal() += w * Arr.diagonal();
   return true;
 }
 std::shared_ptr<ResidualData> ResidualControl::createData(DataCollector* shared) const {
@@ -260,7 +262,7 @@ void CostSum::calcDiff(CostSumData& d, const VecRef& x, const VecRef& u) const {
     if (t.activation->diagonal_hessian() && ad.Ar.isZero(0.) && ad.Arr.diagonal().isZero(0.)) continue;
     const double w = t.weight;
     if (t.activation->diagonal_hessian() &&
-        t.residual->addDiagonalGaussNewton(rd, w, ad.Ar, ad.Arr, td.ArrRx, d.Lx, d.Lu, d.Lxx, d.Luu))
+        t.residual->addDiagonalGaussNewton(rd, w, ad.Ar, ad.Arr, {d.Lx, d.Lu, d.Lxx, d.Lxu, d.Luu, td.ArrRx, td.ArrRu}))
       continue;
     const bool x_dep = t.residual->q_dependent() || t.residual->v_dependent();
     const bool u_dep = t.residual->u_dependent() && nu_ > 0;

@@ -11,6 +11,13 @@ struct DataCollector {
   virtual ~DataCollector() = default;
 };
 
+/// Where a cost term adds its Gauss–Newton terms (the cost sum's derivatives) and its scratch space.
+struct GaussNewtonTerms {
+  VecOut Lx, Lu;
+  MatOut Lxx, Lxu, Luu;
+  MatOut scratch_x, scratch_u;  // nr × ndx, nr × nu
+};
+
 struct ResidualData {
   ResidualData(int nr, int ndx, int nu, DataCollector* shared)
       : r(VectorXd::Zero(nr)), Rx(MatrixXd::Zero(nr, ndx)), Ru(MatrixXd::Zero(nr, nu)), shared(shared) {}
@@ -33,10 +40,11 @@ class Residual {
   void calcDiff(ResidualData& data, const VecRef& x) const { calcDiff(data, x, u_zero_); }
   virtual std::shared_ptr<ResidualData> createData(DataCollector* shared) const;
   /// Gauss–Newton terms under a diagonal activation Hessian Arr: Lx += w Rxᵀ Ar, Lxx += w Rxᵀ Arr Rx
-  /// and the same in u (scratch: nr × ndx). Residuals with structured Jacobians add them cheaply and
-  /// return true; the default returns false and the cost sum uses the dense Jacobians.
+  /// and the same in (x, u) and u (scratch: nr × ndx and nr × nu). Residuals with structured Jacobians
+  /// add them cheaply and return true; the default returns false and the cost sum uses the dense
+  /// Jacobians.
   virtual bool addDiagonalGaussNewton(const ResidualData&, double /*w*/, const VecRef& /*Ar*/, const MatrixXd& /*Arr*/,
-                                      MatOut /*scratch*/, VecOut /*Lx*/, VecOut /*Lu*/, MatOut /*Lxx*/, MatOut /*Luu*/) const {
+                                      GaussNewtonTerms /*out*/) const {
     return false;
   }
 
@@ -62,8 +70,8 @@ class ResidualState : public Residual {
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   /// Rx = blockdiag(D, I) (State::dense_jacobian_block): only D enters the products.
-  bool addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr, MatOut scratch,
-                              VecOut Lx, VecOut Lu, MatOut Lxx, MatOut Luu) const override;
+  bool addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr,
+                              GaussNewtonTerms out) const override;
 
  private:
   VectorXd reference_;
@@ -78,8 +86,8 @@ class ResidualControl : public Residual {
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
   /// Ru = I: Lu += w Ar, Luu += w Arr.
-  bool addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr, MatOut scratch,
-                              VecOut Lx, VecOut Lu, MatOut Lxx, MatOut Luu) const override;
+  bool addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr,
+                              GaussNewtonTerms out) const override;
 
  private:
   VectorXd reference_;
