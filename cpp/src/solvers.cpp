@@ -269,6 +269,23 @@ static void mirror_lower(Mat&& M) {
   M.template triangularView<Eigen::StrictlyUpper>() = M.transpose();
 }
 
+/// f() and g() on two OpenMP threads, or one after the other (no parallel region at all).
+template <class F, class G>
+static void run_both(bool two_threads, F&& f, G&& g) {
+  if (!two_threads) {
+    f();
+    g();
+    return;
+  }
+#pragma omp parallel sections num_threads(2)
+  {
+#pragma omp section
+    f();
+#pragma omp section
+    g();
+  }
+}
+
 void SolverDDP::denseQFunction(std::size_t t, const ActionData& d, bool two_threads) {
   const int nu = int(d.Fu.cols()), ndx = int(d.Fx.cols()), ndx_next = int(d.Fx.rows());
   const MatrixXd& V = Vxx_[t + 1];
@@ -277,23 +294,21 @@ void SolverDDP::denseQFunction(std::size_t t, const ActionData& d, bool two_thre
   auto Qux = riccati_.Qux.topLeftCorner(nu, ndx);
   auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
   // Qxx = ℓxx + Fxᵀ V Fx and (Qux, Quu) are independent products
-#pragma omp parallel sections num_threads(2) if (two_threads && nu > 0)
-  {
-#pragma omp section
-    {
-      FxTVxx.noalias() = d.Fx.transpose() * V;
-      Vxx_[t] = d.Lxx;
-      Vxx_[t].triangularView<Eigen::Lower>() += FxTVxx * d.Fx;  // symmetric: lower half only
-    }
-#pragma omp section
-    if (nu > 0) {
-      FuTVxx.noalias() = d.Fu.transpose() * V;
-      Qux = d.Lxu.transpose();
-      Qux.noalias() += FuTVxx * d.Fx;
-      Quu = d.Luu;
-      Quu.noalias() += FuTVxx * d.Fu;
-    }
-  }
+  run_both(
+      two_threads && nu > 0,
+      [&] {
+        FxTVxx.noalias() = d.Fx.transpose() * V;
+        Vxx_[t] = d.Lxx;
+        Vxx_[t].triangularView<Eigen::Lower>() += FxTVxx * d.Fx;  // symmetric: lower half only
+      },
+      [&] {
+        if (nu == 0) return;
+        FuTVxx.noalias() = d.Fu.transpose() * V;
+        Qux = d.Lxu.transpose();
+        Qux.noalias() += FuTVxx * d.Fx;
+        Quu = d.Luu;
+        Quu.noalias() += FuTVxx * d.Fu;
+      });
   Qx_[t] = d.Lx;
   Qx_[t].noalias() += d.Fx.transpose() * Vxp_[t + 1];
   if (nu > 0) {
@@ -329,56 +344,51 @@ void SolverDDP::eulerQFunction(std::size_t t, const ActionData& data, double dt,
   VB.rightCols(m) = dt2 * V.middleCols(k, m);
   VB += dt * V.rightCols(n);
   // W and Bᵀ W, column halves q | v on two threads (each column of Bᵀ W needs that column of W only)
-#pragma omp parallel sections num_threads(2) if (two_threads)
-  {
-#pragma omp section
-    {
-      auto Wq = W.leftCols(n);  // V[:, q] Jx_q + (V B) A[:, q]
-      Wq.leftCols(k).noalias() = V.leftCols(k) * Dx;
-      Wq.rightCols(m) = V.middleCols(k, m);
-      Wq.noalias() += VB * A.leftCols(n);
-      auto BtWq = BtW.leftCols(n);
-      BtWq.topRows(k).noalias() = dt2 * Ddx.transpose() * Wq.topRows(k);
-      BtWq.bottomRows(m) = dt2 * Wq.middleRows(k, m);
-      BtWq += dt * Wq.bottomRows(n);
-    }
-#pragma omp section
-    {
-      auto Wv = W.rightCols(n);  // V B / dt + (V B) A[:, v]
-      Wv = VB / dt;
-      Wv.noalias() += VB * A.rightCols(n);
-      auto BtWv = BtW.rightCols(n);
-      BtWv.topRows(k).noalias() = dt2 * Ddx.transpose() * Wv.topRows(k);
-      BtWv.bottomRows(m) = dt2 * Wv.middleRows(k, m);
-      BtWv += dt * Wv.bottomRows(n);
-    }
-  }
-#pragma omp parallel sections num_threads(2) if (two_threads && nu > 0)
-  {
-#pragma omp section
-    {
-      // Qxx = ℓxx + Eᵀ W + Aᵀ (Bᵀ W): Eᵀ W = [Jx_qᵀ W[q, :]; Bᵀ W / dt]
-      Vxx_[t] = d.Lxx;
-      Vxx_[t].topRows(k).noalias() += Dx.transpose() * W.topRows(k);
-      Vxx_[t].middleRows(k, m) += W.middleRows(k, m);
-      Vxx_[t].bottomRows(n) += BtW / dt;
-      Vxx_[t].triangularView<Eigen::Lower>() += A.transpose() * BtW;  // symmetric: lower half only
-    }
-#pragma omp section
-    if (nu > 0) {
-      Qux = d.Lxu.transpose();
-      Qux.noalias() += Au.transpose() * BtW;
-      // Bᵀ V B = dt² Jdx_qᵀ (V B)[q, :] + dt (V B)[v, :]
-      auto BtVB = riccati_.BtVB.topLeftCorner(n, n);
-      BtVB.topRows(k).noalias() = dt2 * Ddx.transpose() * VB.topRows(k);
-      BtVB.bottomRows(m) = dt2 * VB.middleRows(k, m);
-      BtVB += dt * VB.bottomRows(n);
-      auto BtVBAu = riccati_.BtVBAu.topLeftCorner(n, nu);
-      BtVBAu.noalias() = BtVB * Au;
-      Quu = d.Luu;
-      Quu.noalias() += Au.transpose() * BtVBAu;
-    }
-  }
+  run_both(
+      two_threads,
+      [&] {
+        auto Wq = W.leftCols(n);  // V[:, q] Jx_q + (V B) A[:, q]
+        Wq.leftCols(k).noalias() = V.leftCols(k) * Dx;
+        Wq.rightCols(m) = V.middleCols(k, m);
+        Wq.noalias() += VB * A.leftCols(n);
+        auto BtWq = BtW.leftCols(n);
+        BtWq.topRows(k).noalias() = dt2 * Ddx.transpose() * Wq.topRows(k);
+        BtWq.bottomRows(m) = dt2 * Wq.middleRows(k, m);
+        BtWq += dt * Wq.bottomRows(n);
+      },
+      [&] {
+        auto Wv = W.rightCols(n);  // V B / dt + (V B) A[:, v]
+        Wv = VB / dt;
+        Wv.noalias() += VB * A.rightCols(n);
+        auto BtWv = BtW.rightCols(n);
+        BtWv.topRows(k).noalias() = dt2 * Ddx.transpose() * Wv.topRows(k);
+        BtWv.bottomRows(m) = dt2 * Wv.middleRows(k, m);
+        BtWv += dt * Wv.bottomRows(n);
+      });
+  run_both(
+      two_threads && nu > 0,
+      [&] {
+        // Qxx = ℓxx + Eᵀ W + Aᵀ (Bᵀ W): Eᵀ W = [Jx_qᵀ W[q, :]; Bᵀ W / dt]
+        Vxx_[t] = d.Lxx;
+        Vxx_[t].topRows(k).noalias() += Dx.transpose() * W.topRows(k);
+        Vxx_[t].middleRows(k, m) += W.middleRows(k, m);
+        Vxx_[t].bottomRows(n) += BtW / dt;
+        Vxx_[t].triangularView<Eigen::Lower>() += A.transpose() * BtW;  // symmetric: lower half only
+      },
+      [&] {
+        if (nu == 0) return;
+        Qux = d.Lxu.transpose();
+        Qux.noalias() += Au.transpose() * BtW;
+        // Bᵀ V B = dt² Jdx_qᵀ (V B)[q, :] + dt (V B)[v, :]
+        auto BtVB = riccati_.BtVB.topLeftCorner(n, n);
+        BtVB.topRows(k).noalias() = dt2 * Ddx.transpose() * VB.topRows(k);
+        BtVB.bottomRows(m) = dt2 * VB.middleRows(k, m);
+        BtVB += dt * VB.bottomRows(n);
+        auto BtVBAu = riccati_.BtVBAu.topLeftCorner(n, nu);
+        BtVBAu.noalias() = BtVB * Au;
+        Quu = d.Luu;
+        Quu.noalias() += Au.transpose() * BtVBAu;
+      });
   // Qx = ℓx + Eᵀ V'x + Aᵀ (Bᵀ V'x),  Qu = ℓu + Auᵀ (Bᵀ V'x)  (V'x at the end of the gap)
   const VectorXd& Vxp = Vxp_[t + 1];
   auto BtVxp = riccati_.BtVxp.head(n);
