@@ -212,6 +212,11 @@ SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions option
     du_lb_.push_back(VectorXd::Zero(nu));
     du_ub_.push_back(VectorXd::Zero(nu));
     qp_.emplace_back(nu);
+    // symplectic-Euler nodes of (q, v) states get the structured Riccati products (eulerQFunction)
+    const auto* euler = dynamic_cast<const IntegratedActionModelEuler*>(models[t].get());
+    const State& state = *models[t]->state();
+    const bool second_order = state.split_tangent() && ndx == 2 * state.nv() && ndx_at(t + 1) == ndx;
+    euler_dt_.push_back(euler && second_order ? euler->dt() : 0.);
     max_ndx = std::max({max_ndx, ndx, ndx_at(t + 1)});
     max_nu = std::max(max_nu, nu);
   }
@@ -419,7 +424,7 @@ bool SolverDDP::backwardPass() {
   const int nthreads = problem_->nthreads();
   for (long t = long(T) - 1; t >= 0; --t) {
     const ActionData& d = *datas[std::size_t(t)];
-    const int nu = models[std::size_t(t)]->nu(), ndx = int(d.Fx.cols()), ndx_next = int(d.Fx.rows());
+    const int nu = models[std::size_t(t)]->nu(), ndx = int(d.Fx.cols());
     // V'x at the end of the gap: Vx' + Vxx' f̄' (gaps are zero when feasible)
     Vxp_[t + 1] = Vx_[t + 1];
     if (!is_feasible_) Vxp_[t + 1].noalias() += Vxx_[t + 1] * fs_[t + 1];
@@ -428,11 +433,10 @@ bool SolverDDP::backwardPass() {
     // Qxx (lower triangle, in place in Vxx_[t]), Qux, Quu in a workspace shared by all nodes (it stays in
     // cache); on two threads for large nodes (humanoids)
     const bool two_threads = nthreads > 1 && ndx >= 48;
-    const auto* euler = dynamic_cast<const IntegratedActionModelEuler*>(models[std::size_t(t)].get());
-    const State& state = *models[std::size_t(t)]->state();
-    const bool second_order = state.split_tangent() && ndx == 2 * state.nv() && ndx_next == ndx;
-    if (use_structure && euler && second_order && dynamic_cast<const IntegratedActionDataEuler*>(&d))
-      eulerQFunction(std::size_t(t), d, euler->dt(), state.dense_jacobian_block(), two_threads);
+    const double euler_dt = euler_dt_[std::size_t(t)];
+    if (use_structure && euler_dt > 0.)
+      eulerQFunction(std::size_t(t), d, euler_dt, models[std::size_t(t)]->state()->dense_jacobian_block(),
+                     two_threads);
     else
       denseQFunction(std::size_t(t), d, two_threads);
     Vx_[t] = Qx_[t];

@@ -189,6 +189,7 @@ class SolverDDP : public Solver {
   /// The same for a symplectic-Euler node of a split (q, v) state, through the structure of its Fx, Fu.
   void eulerQFunction(std::size_t t, const ActionData& d, double dt, int dense_block, bool two_threads);
   std::vector<BoxQP> qp_;
+  std::vector<double> euler_dt_;  // per node: dt of a symplectic-Euler node of a (q, v) state, else 0
   VectorXd xnext_;
   double d1_ = 0., d2_ = 0., cost_try_ = 0.;
   bool data_current_ = false;  // problem datas hold calc at (xs_, us_)
