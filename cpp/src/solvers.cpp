@@ -675,16 +675,24 @@ bool SolverKKT::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
   }
   iter_ = 0;
   step_ = 0.;
+  timings_ = SolverTimings();
   notifyStart();
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
   VectorXd rhs(n + m), sol(n + m);
   while (true) {
-    cost_ = problem_->calc(xs_, us_);
+    {
+      ScopedTimer timer(timings_.calc);
+      cost_ = problem_->calc(xs_, us_);
+    }
     if (!std::isfinite(cost_)) {
       finish(SolverStatus::non_finite, "non-finite cost");
       return false;
     }
-    problem_->calcDiff(xs_, us_);
+    {
+      ScopedTimer timer(timings_.calc_diff);
+      problem_->calcDiff(xs_, us_);
+    }
+    ScopedTimer step_timer(timings_.backward);  // the rest of the iteration: gaps, KKT assembly, LU, step
     models[0]->state()->diff(xs_[0], problem_->x0(), fs_[0]);
     for (std::size_t t = 0; t < T; ++t) {
       const auto& state = t + 1 < T ? models[t + 1]->state() : problem_->terminal_model()->state();
