@@ -532,17 +532,19 @@ def test_bad_input():
 
 @pytest.mark.parametrize("name", ["anymal", "talos", "icub", "solo12"])
 def test_state_difference_jacobian_structure(name):
-    """Jdiff(x0, x1, second) = blockdiag(D, I) with D of size dense_jacobian_block (the free-flyer): the
-    state costs rely on it to skip products."""
+    """Jdiff(x0, x1, second) and both Jintegrate blocks are blockdiag(D, ±I) with D of size
+    dense_jacobian_block (the free-flyer): the state costs and the Euler chain rule rely on it."""
     _, state, _ = setup(name) if name in ROBOTS else (None, locomo.StateMultibody(robots.load(name)), None)
     k = state.dense_jacobian_block
     assert k == 6  # floating base, all other joints 1-dof
     for _ in range(5):
-        J = state.Jdiff(state.rand(), state.rand(), "second")
-        np.testing.assert_array_equal(J[k:, k:], np.eye(state.ndx - k))
-        np.testing.assert_array_equal(J[:k, k:], 0.0)
-        np.testing.assert_array_equal(J[k:, :k], 0.0)
-        assert np.abs(J[:k, :k] - np.eye(k)).max() > 1e-3  # the SE(3) block is not trivial
+        x, dx = state.rand(), np.random.randn(state.ndx)
+        for J in (state.Jdiff(state.rand(), x, "second"), state.Jintegrate(x, dx, "first"),
+                  state.Jintegrate(x, dx, "second")):
+            np.testing.assert_array_equal(J[k:, k:], np.eye(state.ndx - k))
+            np.testing.assert_array_equal(J[:k, k:], 0.0)
+            np.testing.assert_array_equal(J[k:, :k], 0.0)
+            assert np.abs(J[:k, :k] - np.eye(k)).max() > 1e-3  # the SE(3) block is not trivial
 
 
 @pytest.mark.parametrize("name", ROBOTS)
