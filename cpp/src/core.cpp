@@ -24,7 +24,19 @@ VectorXd StateVector::zero() const { return VectorXd::Zero(nx_); }
 VectorXd StateVector::rand() const { return VectorXd::Random(nx_); }
 void StateVector::integrate(const VecRef& x, const VecRef& dx, VecOut xout) const { xout = x + dx; }
 void StateVector::diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const { dxout = x1 - x0; }
+void State::JintegrateQ(const VecRef&, const VecRef&, MatOut, Argument) const {
+  throw std::logic_error("JintegrateQ: the state's tangent does not split into (q, v)");
+}
+void State::JdiffQ(const VecRef&, const VecRef&, MatOut, Argument) const {
+  throw std::logic_error("JdiffQ: the state's tangent does not split into (q, v)");
+}
+
 void StateVector::Jintegrate(const VecRef&, const VecRef&, MatOut J, Argument) const { J.setIdentity(); }
+void StateVector::JintegrateQ(const VecRef&, const VecRef&, MatOut Jq, Argument) const { Jq.setIdentity(); }
+void StateVector::JdiffQ(const VecRef&, const VecRef&, MatOut Jq, Argument wrt) const {
+  Jq.setIdentity();
+  if (wrt == Argument::first) Jq *= -1.;
+}
 void StateVector::Jdiff(const VecRef&, const VecRef&, MatOut J, Argument wrt) const {
   J.setIdentity();
   if (wrt == Argument::first) J *= -1.;
@@ -129,7 +141,17 @@ ResidualState::ResidualState(std::shared_ptr<State> state, const VecRef& referen
 }
 void ResidualState::calc(ResidualData& d, const VecRef& x, const VecRef&) const { state_->diff(reference_, x, d.r); }
 void ResidualState::calcDiff(ResidualData& d, const VecRef& x, const VecRef&) const {
-  state_->Jdiff(reference_, x, d.Rx, Argument::second);
+  if (state_->split_tangent()) {  // the rest of Rx is the constant [0, I] set by createData
+    const int nq = state_->ndx() - state_->nv();
+    state_->JdiffQ(reference_, x, d.Rx.topLeftCorner(nq, nq), Argument::second);
+  } else {
+    state_->Jdiff(reference_, x, d.Rx, Argument::second);
+  }
+}
+std::shared_ptr<ResidualData> ResidualState::createData(DataCollector* shared) const {
+  auto d = Residual::createData(shared);
+  state_->Jdiff(reference_, reference_, d->Rx, Argument::second);  // the constant blocks
+  return d;
 }
 bool ResidualState::addDiagonalGaussNewton(const ResidualData& d, double w, const VecRef& Ar, const MatrixXd& Arr,
                                            GaussNewtonTerms out) const {
@@ -412,7 +434,8 @@ IntegratedActionModel::IntegratedActionModel(std::shared_ptr<DifferentialActionM
 IntegratedActionDataEuler::IntegratedActionDataEuler(const IntegratedActionModel& m)
     : ActionData(m), differential(m.differential()->createData()), dx(VectorXd::Zero(m.state()->ndx())),
       Jx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())), Jdx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())),
-      dx_dx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())), dx_du(MatrixXd::Zero(m.state()->ndx(), m.nu())) {}
+      dx_dx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())), dx_du(MatrixXd::Zero(m.state()->ndx(), m.nu())),
+      Jx_q(MatrixXd::Zero(m.state()->ndx() - m.state()->nv(), m.state()->ndx() - m.state()->nv())), Jdx_q(Jx_q) {}
 
 IntegratedActionModelEuler::IntegratedActionModelEuler(std::shared_ptr<DifferentialActionModel> d, double dt)
     : IntegratedActionModel(std::move(d), dt) {}
@@ -437,24 +460,26 @@ void IntegratedActionModelEuler::calcDiff(ActionData& data, const VecRef& x, con
   const int nv = state_->nv();
   differential_->calcDiff(*d.differential, x, u);
   const auto& dd = *d.differential;
-  state_->Jintegrate(x, d.dx, d.Jx, Argument::first);
-  state_->Jintegrate(x, d.dx, d.Jdx, Argument::second);
   if (state_->split_tangent()) {
+    state_->JintegrateQ(x, d.dx, d.Jx_q, Argument::first);
+    state_->JintegrateQ(x, d.dx, d.Jdx_q, Argument::second);
     // Jx = [[Jx_q, 0], [0, I]], Jdx = [[Jdx_q, 0], [0, I]] with Jdx_q = blockdiag(D, I) (D: k × k):
     //   Fx = [[Jx_q, dt Jdx_q] + dt² Jdx_q ∂a/∂x; [0, I] + dt ∂a/∂x],  Fu = [dt² Jdx_q ∂a/∂u; dt ∂a/∂u]
     const int k = state_->dense_jacobian_block();
     const double dt2 = dt_ * dt_;
-    const auto D = d.Jdx.topLeftCorner(k, k);
+    const auto D = d.Jdx_q.topLeftCorner(k, k);
     d.Fx.topRows(k).noalias() = dt2 * D * dd.Fx.topRows(k);
     d.Fx.middleRows(k, nv - k) = dt2 * dd.Fx.bottomRows(nv - k);
-    d.Fx.topLeftCorner(nv, nv) += d.Jx.topLeftCorner(nv, nv);
-    d.Fx.topRightCorner(nv, nv) += dt_ * d.Jdx.topLeftCorner(nv, nv);
+    d.Fx.topLeftCorner(nv, nv) += d.Jx_q;
+    d.Fx.topRightCorner(nv, nv) += dt_ * d.Jdx_q;
     d.Fx.bottomRows(nv) = dt_ * dd.Fx;
     d.Fx.bottomRightCorner(nv, nv).diagonal().array() += 1.;
     d.Fu.topRows(k).noalias() = dt2 * D * dd.Fu.topRows(k);
     d.Fu.middleRows(k, nv - k) = dt2 * dd.Fu.bottomRows(nv - k);
     d.Fu.bottomRows(nv) = dt_ * dd.Fu;
   } else {
+    state_->Jintegrate(x, d.dx, d.Jx, Argument::first);
+    state_->Jintegrate(x, d.dx, d.Jdx, Argument::second);
     // ∂dx/∂x = [dt [0 I] + dt² ∂a/∂x; dt ∂a/∂x],  ∂dx/∂u = [dt² ∂a/∂u; dt ∂a/∂u]
     d.dx_dx.topRows(nv) = dd.Fx * (dt_ * dt_);
     d.dx_dx.topRightCorner(nv, nv).diagonal().array() += dt_;

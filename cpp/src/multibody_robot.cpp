@@ -245,16 +245,26 @@ void StateMultibody::diff(const VecRef& x0, const VecRef& x1, VecOut dxout) cons
 
 void StateMultibody::Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const {
   J.setZero();
-  pinocchio::dIntegrate(model(), x.head(nq_), dx.head(nv_), J.topLeftCorner(nv_, nv_),
-                        wrt == Argument::first ? pinocchio::ARG0 : pinocchio::ARG1);
+  JintegrateQ(x, dx, J.topLeftCorner(nv_, nv_), wrt);
   J.bottomRightCorner(nv_, nv_).diagonal().setOnes();
 }
 
 void StateMultibody::Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const {
   J.setZero();
-  pinocchio::dDifference(model(), x0.head(nq_), x1.head(nq_), J.topLeftCorner(nv_, nv_),
-                         wrt == Argument::first ? pinocchio::ARG0 : pinocchio::ARG1);
+  JdiffQ(x0, x1, J.topLeftCorner(nv_, nv_), wrt);
   J.bottomRightCorner(nv_, nv_).diagonal().setConstant(wrt == Argument::first ? -1. : 1.);
+}
+
+void StateMultibody::JintegrateQ(const VecRef& x, const VecRef& dx, MatOut Jq, Argument wrt) const {
+  Jq.setZero();  // Pinocchio writes the joints' diagonal blocks only
+  pinocchio::dIntegrate(model(), x.head(nq_), dx.head(nv_), Jq,
+                        wrt == Argument::first ? pinocchio::ARG0 : pinocchio::ARG1);
+}
+
+void StateMultibody::JdiffQ(const VecRef& x0, const VecRef& x1, MatOut Jq, Argument wrt) const {
+  Jq.setZero();
+  pinocchio::dDifference(model(), x0.head(nq_), x1.head(nq_), Jq,
+                         wrt == Argument::first ? pinocchio::ARG0 : pinocchio::ARG1);
 }
 
 // ---------------------------------------------------------------- Actuation

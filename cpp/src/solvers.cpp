@@ -336,8 +336,8 @@ void SolverDDP::eulerQFunction(std::size_t t, const ActionData& data, double dt,
   const MatrixXd& V = Vxx_[t + 1];
   const MatrixXd& A = d.differential->Fx;
   const MatrixXd& Au = d.differential->Fu;
-  const auto Dx = d.Jx.topLeftCorner(k, k);
-  const auto Ddx = d.Jdx.topLeftCorner(k, k);
+  const auto Dx = d.Jx_q.topLeftCorner(k, k);
+  const auto Ddx = d.Jdx_q.topLeftCorner(k, k);
   const double dt2 = dt * dt;
   auto W = riccati_.FxTVxx.topLeftCorner(N, N);
   auto VB = riccati_.VB.topLeftCorner(N, n);

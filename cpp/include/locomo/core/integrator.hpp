@@ -27,6 +27,7 @@ struct IntegratedActionDataEuler : public ActionData {
   std::shared_ptr<DifferentialActionData> differential;
   VectorXd dx;
   MatrixXd Jx, Jdx, dx_dx, dx_du;  // Jintegrate w.r.t. x and dx; ∂dx/∂x, ∂dx/∂u
+  MatrixXd Jx_q, Jdx_q;            // split (q, v) tangents: only the q blocks of Jx, Jdx (the rest is [0, I])
 };
 
 class IntegratedActionModelEuler : public IntegratedActionModel {

@@ -69,6 +69,7 @@ class ResidualState : public Residual {
   const VectorXd& reference() const { return reference_; }
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
+  std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
   /// Rx = blockdiag(D, I) (State::dense_jacobian_block): only D enters the products.
   bool addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr,
                               GaussNewtonTerms out) const override;

@@ -31,6 +31,11 @@ class State {
   /// block diagonal [[J_q, 0], [0, ±I]]; integrators then skip the zero blocks.
   virtual bool split_tangent() const { return false; }
 
+  /// Split-tangent states only: the q block (ndx − nv square) of Jintegrate / Jdiff, the rest being
+  /// [0, ±I]; cheaper than the full Jacobian when only that block changes.
+  virtual void JintegrateQ(const VecRef& x, const VecRef& dx, MatOut Jq, Argument wrt) const;
+  virtual void JdiffQ(const VecRef& x0, const VecRef& x1, MatOut Jq, Argument wrt) const;
+
   /// Jdiff(x0, x1, second) and both Jintegrate blocks are blockdiag(D, ±I): only a leading k × k block
   /// D depends on the states, k = dense_jacobian_block() (ndx when nothing is known). Costs and
   /// integrators use it to skip products.
@@ -56,6 +61,8 @@ class StateVector : public State {
   void Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const override;
   void Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const override;
   bool split_tangent() const override { return true; }  // the Jacobians are ±identity
+  void JintegrateQ(const VecRef& x, const VecRef& dx, MatOut Jq, Argument wrt) const override;
+  void JdiffQ(const VecRef& x0, const VecRef& x1, MatOut Jq, Argument wrt) const override;
   int dense_jacobian_block() const override { return 0; }
 };
 

@@ -20,6 +20,8 @@ class StateMultibody : public State {
   void Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const override;
   void Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const override;
   bool split_tangent() const override { return true; }  // v ∈ R^nv, independent of q
+  void JintegrateQ(const VecRef& x, const VecRef& dx, MatOut Jq, Argument wrt) const override;
+  void JdiffQ(const VecRef& x0, const VecRef& x1, MatOut Jq, Argument wrt) const override;
   /// The joints up to the last one whose difference / integration Jacobians are not the identity (the
   /// free-flyer's SE(3) block; 1-dof joints, bounded or not, have unit Jacobians).
   int dense_jacobian_block() const override { return dense_jacobian_block_; }
