@@ -101,7 +101,7 @@ def compare(crocoddyl, name, threads, repeats, max_iter=100):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--problems", default=",".join(legged.SCENARIOS))
     ap.add_argument("--threads", default="1,2")
     args = ap.parse_args()

@@ -216,7 +216,8 @@ SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions option
     const auto* euler = dynamic_cast<const IntegratedActionModelEuler*>(models[t].get());
     const State& state = *models[t]->state();
     const bool second_order = state.split_tangent() && ndx == 2 * state.nv() && ndx_at(t + 1) == ndx;
-    euler_dt_.push_back(euler && second_order ? euler->dt() : 0.);
+    const bool worth_it = state.nv() >= 6;  // tiny nodes (toys) are faster through the plain products
+    euler_dt_.push_back(euler && second_order && worth_it ? euler->dt() : 0.);
     max_ndx = std::max({max_ndx, ndx, ndx_at(t + 1)});
     max_nu = std::max(max_nu, nu);
   }
@@ -274,6 +275,16 @@ static void mirror_lower(Mat&& M) {
   M.template triangularView<Eigen::StrictlyUpper>() = M.transpose();
 }
 
+/// S += L R for a symmetric result: the lower triangle only (mirrored later) once S is large enough for
+/// the triangular product to pay for its set-up; small nodes take the plain product.
+template <class Dst, class Lhs, class Rhs>
+static void add_symmetric_product(Dst&& S, const Lhs& L, const Rhs& R) {
+  if (S.rows() >= 16)
+    S.template triangularView<Eigen::Lower>() += L * R;
+  else
+    S.noalias() += L * R;
+}
+
 /// f() and g() on two OpenMP threads, or one after the other (no parallel region at all).
 template <class F, class G>
 static void run_both(bool two_threads, F&& f, G&& g) {
@@ -304,7 +315,7 @@ void SolverDDP::denseQFunction(std::size_t t, const ActionData& d, bool two_thre
       [&] {
         FxTVxx.noalias() = d.Fx.transpose() * V;
         Vxx_[t] = d.Lxx;
-        Vxx_[t].triangularView<Eigen::Lower>() += FxTVxx * d.Fx;  // symmetric: lower half only
+        add_symmetric_product(Vxx_[t], FxTVxx, d.Fx);
       },
       [&] {
         if (nu == 0) return;
@@ -378,7 +389,7 @@ void SolverDDP::eulerQFunction(std::size_t t, const ActionData& data, double dt,
         Vxx_[t].topRows(k).noalias() += Dx.transpose() * W.topRows(k);
         Vxx_[t].middleRows(k, m) += W.middleRows(k, m);
         Vxx_[t].bottomRows(n) += BtW / dt;
-        Vxx_[t].triangularView<Eigen::Lower>() += A.transpose() * BtW;  // symmetric: lower half only
+        add_symmetric_product(Vxx_[t], A.transpose(), BtW);
       },
       [&] {
         if (nu == 0) return;
@@ -465,8 +476,8 @@ bool SolverDDP::backwardPass() {
         auto QuuK_Qux = riccati_.FuTVxx.topLeftCorner(nu, ndx);  // FuᵀVxx' is no longer needed
         QuuK_Qux.noalias() = Quu * K_[t];
         QuuK_Qux += Qux;
-        Vxx_[t].triangularView<Eigen::Lower>() += K_[t].transpose() * QuuK_Qux;
-        Vxx_[t].triangularView<Eigen::Lower>() += Qux.transpose() * K_[t];
+        add_symmetric_product(Vxx_[t], K_[t].transpose(), QuuK_Qux);
+        add_symmetric_product(Vxx_[t], Qux.transpose(), K_[t]);
       } else {
         Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Quu);  // in place
         if (llt.info() != Eigen::Success) return false;
@@ -477,7 +488,7 @@ bool SolverDDP::backwardPass() {
         llt.solveInPlace(K_[t]);
         stop_ += Qu_[t].squaredNorm();
         Vx_[t].noalias() += Qux.transpose() * k_[t];
-        Vxx_[t].triangularView<Eigen::Lower>() += Qux.transpose() * K_[t];
+        add_symmetric_product(Vxx_[t], Qux.transpose(), K_[t]);
       }
     }
     mirror_lower(Vxx_[t]);
