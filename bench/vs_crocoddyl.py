@@ -4,7 +4,7 @@ Each problem is built in both libraries with the same parameters (Crocoddyl's si
 `crocoddyl.utils` gait builders, locomo's by `locomo.gaits`), both start from the same warm start
 (x0 everywhere, Crocoddyl's quasi-static torques), and both are solved with FDDP. Reported: nodes,
 iterations, final costs and their relative difference, solve time and ms/iteration of each, and the
-ratio locomo/Crocoddyl, at 1 and 2 threads; best of several repeats, both measured in the same run.
+ratio locomo/Crocoddyl, at 1 and 2 threads; best of several repeats, the two libraries alternating.
 
 Usage: python bench/vs_crocoddyl.py [--repeats N] [--problems a,b,...] [--threads 1,2]
 Needs crocoddyl==3.2.1 beside pin==4.0.0 (installed on demand).
@@ -65,15 +65,18 @@ def crocoddyl_problem(crocoddyl, name):
     return problem, x0
 
 
-def timed_solve(make_solver, xs, us, max_iter, repeats):
-    """Best wall time over repeats of a fresh solve from the same warm start."""
-    best, solver = float("inf"), None
+def timed_solves(make_solvers, xs, us, max_iter, repeats):
+    """Best wall time of each library over repeats of a fresh solve from the same warm start; the two
+    alternate within every repeat, so a busy spell of the shared machine hits both alike."""
+    best = [float("inf")] * len(make_solvers)
+    solvers = [None] * len(make_solvers)
     for _ in range(repeats):
-        solver = make_solver()
-        t0 = time.perf_counter()
-        solver.solve(xs, us, max_iter, False)
-        best = min(best, time.perf_counter() - t0)
-    return best, solver
+        for i, make in enumerate(make_solvers):
+            solvers[i] = make()
+            t0 = time.perf_counter()
+            solvers[i].solve(xs, us, max_iter, False)
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return best, solvers
 
 
 def compare(crocoddyl, name, threads, repeats, max_iter=100):
@@ -85,8 +88,8 @@ def compare(crocoddyl, name, threads, repeats, max_iter=100):
     us = list(c_problem.quasiStatic([x0] * c_problem.T))  # the same warm start for both
     c_problem.nthreads = threads
     l_problem.nthreads = threads
-    tc, cs = timed_solve(lambda: crocoddyl.SolverFDDP(c_problem), xs, us, max_iter, repeats)
-    tl, ls = timed_solve(lambda: locomo.SolverFDDP(l_problem), xs, us, max_iter, repeats)
+    (tc, tl), (cs, ls) = timed_solves([lambda: crocoddyl.SolverFDDP(c_problem), lambda: locomo.SolverFDDP(l_problem)],
+                                      xs, us, max_iter, repeats)
     c_it, l_it = max(cs.iter, 1), max(ls.iter, 1)
     return {
         "problem": name, "threads": threads, "nodes": c_problem.T,
