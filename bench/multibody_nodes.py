@@ -1,7 +1,7 @@
 """Per-node calc + calcDiff of the contact dynamics (Euler-integrated, with the gait costs) for ANYmal
 with 4 point contacts and Talos with 2 surface contacts, at 1 thread, next to Pinocchio's
-computeABADerivatives for the same robot, measured in the same run (both called from Python in a loop,
-so both carry the same small call overhead)."""
+computeABADerivatives for the same robot, measured in the same run (all called from Python in a loop,
+so all carry the same small call overhead; they alternate within every repeat)."""
 import datetime
 import os
 import sys
@@ -18,13 +18,16 @@ from common import machine  # noqa: E402
 from locomo import gaits, robots  # noqa: E402
 
 
-def best_per_call(fn, calls=2000, repeats=5):
-    best = float("inf")
+def best_per_call(fns, calls=2000, repeats=7):
+    """Best time per call of each function; they alternate within every repeat, so a busy spell of the
+    shared machine hits all of them alike."""
+    best = [float("inf")] * len(fns)
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / calls)
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                fn()
+            best[i] = min(best[i], (time.perf_counter() - t0) / calls)
     return best
 
 
@@ -41,7 +44,6 @@ def row(robot_name, builder):
     data = node.createData()
     x = x0.copy()
     u = node.quasi_static(data, x)
-    node_time = best_per_call(lambda: (node.calc(data, x, u), node.calcDiff(data, x, u)))
     # the same contact dynamics without any cost, Euler-integrated
     contacts = locomo.ContactSet(builder.state, builder.nu)
     for foot in builder.feet:
@@ -49,11 +51,13 @@ def row(robot_name, builder):
     bare = locomo.IntegratedActionModelEuler(
         locomo.DifferentialActionModelContactFwdDynamics(builder.state, builder.actuation, contacts), 1e-2)
     bare_data = bare.createData()
-    bare_time = best_per_call(lambda: (bare.calc(bare_data, x, u), bare.calcDiff(bare_data, x, u)))
     model = pinocchio_model(robot_name)
     pdata = model.createData()
     q, v, tau = x0[: model.nq], np.zeros(model.nv), np.zeros(model.nv)
-    aba_time = best_per_call(lambda: pinocchio.computeABADerivatives(model, pdata, q, v, tau))
+    node_time, bare_time, aba_time = best_per_call([
+        lambda: (node.calc(data, x, u), node.calcDiff(data, x, u)),
+        lambda: (bare.calc(bare_data, x, u), bare.calcDiff(bare_data, x, u)),
+        lambda: pinocchio.computeABADerivatives(model, pdata, q, v, tau)])
     return robot_name, len(builder.feet), node_time, bare_time, aba_time
 
 
