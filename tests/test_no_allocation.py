@@ -66,3 +66,27 @@ def test_counter_detects_allocations():
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert int(out.stdout.strip().splitlines()[-1]) > 0
+
+
+LEGGED_SCRIPT = textwrap.dedent(
+    """
+    import sys, locomo
+    from locomo import scenarios
+    sc = scenarios.build(sys.argv[1], knots=5)
+    sc.problem.nthreads = int(sys.argv[2])
+    solver = locomo.SolverFDDP(sc.problem)
+    solver.solve(sc.init_xs, sc.init_us, 3)  # set-up
+    print(solver._count_solve_allocations(sc.init_xs, sc.init_us, 3))
+    """
+)
+
+
+@pytest.mark.skipif(not os.path.exists(COUNTER), reason="allocation counter library not built")
+@pytest.mark.parametrize("name, threads", [("anymal_trot", 1), ("anymal_trot", 2), ("talos_walk", 2)])
+def test_legged_solve_does_not_allocate(name, threads):
+    """The structured Riccati path, and its OpenMP sections on large nodes at 2 threads, allocate nothing."""
+    out = subprocess.run([sys.executable, "-c", LEGGED_SCRIPT, name, str(threads)],
+                         env=dict(os.environ, LD_PRELOAD=COUNTER), capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    count = int(out.stdout.strip().splitlines()[-1])
+    assert count == 0, f"{count} heap allocations during solve()"
