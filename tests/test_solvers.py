@@ -180,18 +180,26 @@ def test_change_x0_and_resolve():
     np.testing.assert_allclose(solver.xs[0], [1.0, 2.0, 0.0])
 
 
-@pytest.mark.parametrize("name, threads", [("anymal_trot", 1), ("talos_legs_walk", 1), ("talos_walk", 2)])
-def test_structured_riccati_equals_dense(name, threads):
+@pytest.mark.parametrize("name, threads, bounded", [("anymal_trot", 1, False), ("anymal_trot", 1, True),
+                                                   ("talos_legs_walk", 1, False), ("talos_walk", 2, False)])
+def test_structured_riccati_equals_dense(name, threads, bounded):
     """The structured Euler Q-function (Fx = E + B A) gives the dense backward pass's Vxx, K, k and the
-    same iterates, on contact problems with impulse nodes, at 1 and 2 threads."""
+    same iterates, on contact problems with impulse nodes, at 1 and 2 threads, and with active control
+    bounds (Box-FDDP)."""
     from locomo import scenarios
 
     def solve(structured, max_iter):
         sc = scenarios.build(name, knots=6) if name != "talos_walk" else scenarios.build(name, knots=5)
         sc.problem.nthreads = threads
-        solver = locomo.SolverFDDP(sc.problem)
+        us = sc.init_us
+        if bounded:  # tight enough to clamp the quasi-static torques
+            for m in sc.problem.running_models:
+                if m.nu:
+                    m.set_control_bounds(-8.0 * np.ones(m.nu), 8.0 * np.ones(m.nu))
+            us = [np.clip(u, -8.0, 8.0) for u in us]
+        solver = (locomo.SolverBoxFDDP if bounded else locomo.SolverFDDP)(sc.problem)
         solver.use_structure = structured
-        solver.solve(sc.init_xs, sc.init_us, max_iter)
+        solver.solve(sc.init_xs, us, max_iter)
         return solver
 
     def close(xs, ys, tol):
