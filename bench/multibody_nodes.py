@@ -7,7 +7,8 @@ import os
 import sys
 import time
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # see run_all.py: idle BLAS threads spin
+# before numpy loads: its idle OpenBLAS threads would spin on the cores the solvers' OpenMP uses
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 import pinocchio

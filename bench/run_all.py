@@ -13,9 +13,7 @@ if __name__ == "__main__":
         if not os.path.exists(path):
             continue
         print(f"\n## {name}\n", flush=True)
-        # numpy's OpenBLAS threads spin after each call and would take the cores the solvers' OpenMP uses
-        env = dict(os.environ, OPENBLAS_NUM_THREADS=os.environ.get("OPENBLAS_NUM_THREADS", "1"))
-        if subprocess.call([sys.executable, path], env=env) != 0:
+        if subprocess.call([sys.executable, path]) != 0:
             failed.append(name)
     if failed:
         sys.exit(f"benchmarks failed: {', '.join(failed)}")

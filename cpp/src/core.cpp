@@ -433,9 +433,12 @@ IntegratedActionModel::IntegratedActionModel(std::shared_ptr<DifferentialActionM
 
 IntegratedActionDataEuler::IntegratedActionDataEuler(const IntegratedActionModel& m)
     : ActionData(m), differential(m.differential()->createData()), dx(VectorXd::Zero(m.state()->ndx())),
-      Jx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())), Jdx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())),
-      dx_dx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())), dx_du(MatrixXd::Zero(m.state()->ndx(), m.nu())),
-      Jx_q(MatrixXd::Zero(m.state()->ndx() - m.state()->nv(), m.state()->ndx() - m.state()->nv())), Jdx_q(Jx_q) {}
+      Jx_q(MatrixXd::Zero(m.state()->ndx() - m.state()->nv(), m.state()->ndx() - m.state()->nv())), Jdx_q(Jx_q) {
+  if (m.state()->split_tangent()) return;  // calcDiff needs only the q blocks
+  const int ndx = m.state()->ndx();
+  Jx = Jdx = dx_dx = MatrixXd::Zero(ndx, ndx);
+  dx_du = MatrixXd::Zero(ndx, m.nu());
+}
 
 IntegratedActionModelEuler::IntegratedActionModelEuler(std::shared_ptr<DifferentialActionModel> d, double dt)
     : IntegratedActionModel(std::move(d), dt) {}

@@ -222,7 +222,7 @@ SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions option
     max_nu = std::max(max_nu, nu);
   }
   riccati_.FxTVxx = MatrixXd::Zero(max_ndx, max_ndx);
-  riccati_.FuTVxx = MatrixXd::Zero(max_nu, std::max(max_ndx, max_nu));
+  riccati_.FuTVxx = MatrixXd::Zero(max_nu, max_ndx);
   riccati_.Qux = MatrixXd::Zero(max_nu, max_ndx);
   riccati_.Quu = MatrixXd::Zero(max_nu, max_nu);
   const int max_nv = (max_ndx + 1) / 2;

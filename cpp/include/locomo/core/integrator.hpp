@@ -26,7 +26,7 @@ struct IntegratedActionDataEuler : public ActionData {
   explicit IntegratedActionDataEuler(const IntegratedActionModel& model);
   std::shared_ptr<DifferentialActionData> differential;
   VectorXd dx;
-  MatrixXd Jx, Jdx, dx_dx, dx_du;  // Jintegrate w.r.t. x and dx; ∂dx/∂x, ∂dx/∂u
+  MatrixXd Jx, Jdx, dx_dx, dx_du;  // Jintegrate w.r.t. x and dx; ∂dx/∂x, ∂dx/∂u (empty for split tangents)
   MatrixXd Jx_q, Jdx_q;            // split (q, v) tangents: only the q blocks of Jx, Jdx (the rest is [0, I])
 };
 

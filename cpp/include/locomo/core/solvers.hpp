@@ -24,7 +24,8 @@ const char* to_string(SolverStatus status);
 class Solver;
 
 /// Wall time spent in each phase of the last solve, in seconds (for profiling). backward is the step
-/// computation: the Riccati pass of the DDP family, the KKT assembly, solve and step of SolverKKT.
+/// computation: the Riccati pass and expected-improvement rollout of the DDP family, the KKT assembly,
+/// solve and step of SolverKKT.
 struct SolverTimings {
   double calc = 0., calc_diff = 0., backward = 0., forward = 0.;
   int forward_passes = 0;

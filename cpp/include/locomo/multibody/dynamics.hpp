@@ -56,7 +56,7 @@ struct ConstraintKKTData {
   MatrixXd schur;              // nc_total × nc_total: its lower triangle holds the Cholesky factor
   VectorXd drift, lambda;      // nc_total
   MatrixXd dconstraint_dx;     // nc_total × ndx: ∂(constraint)/∂x
-  MatrixXd rhs;                // nv × ncols: right-hand sides of the derivative solve (last nc_total: Jcᵀ)
+  MatrixXd rhs;                // nv × ncols: M⁻¹ times the derivative right-hand sides (last nc_total: M⁻¹Jcᵀ)
   MatrixXd Minv;               // nv × nv: M⁻¹, for the many right-hand sides of the derivatives
   MatrixXd Sinv, SinvJc;       // (Jc M⁻¹ Jcᵀ + ρ I)⁻¹ and its product with Jc
   MatrixXd dlambda;            // nc_total × ncols
