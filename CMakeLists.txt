@@ -7,8 +7,30 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
-# Never -march=native: Eigen's alignment must match the prebuilt libpinocchio (segfaults otherwise).
 set(CMAKE_CXX_FLAGS_RELEASE "-O2 -DNDEBUG")
+
+# SIMD width of our Eigen code: AVX2+FMA when the building machine has them (auto), or the x86-64
+# baseline (sse2). Never -march=native: AVX code must keep the ABI of the prebuilt SSE2 libpinocchio.
+#  - EIGEN_MAX_ALIGN_BYTES=16 keeps the layout of every Eigen member (pinocchio::Model, Data, ...);
+#  - EIGEN_MALLOC_ALREADY_ALIGNED=1 keeps plain malloc/free. Without it AVX Eigen frees through its own
+#    32-byte aligned allocator the buffers that libpinocchio allocated with malloc (a segfault, seen).
+# Eigen assumes only EIGEN_MAX_ALIGN_BYTES for heap buffers, which glibc's malloc (16 bytes) gives.
+set(LOCOMO_SIMD "auto" CACHE STRING "SIMD instruction set of the C++ core: auto, avx2 or sse2")
+if(LOCOMO_SIMD STREQUAL "auto")
+  include(CheckCXXSourceRuns)
+  check_cxx_source_runs("int main() { return !(__builtin_cpu_supports(\"avx2\") && __builtin_cpu_supports(\"fma\")); }"
+                        LOCOMO_HOST_HAS_AVX2)
+  if(LOCOMO_HOST_HAS_AVX2 AND CMAKE_SYSTEM_NAME STREQUAL "Linux" AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+    set(LOCOMO_SIMD_USED "avx2")
+  else()
+    set(LOCOMO_SIMD_USED "sse2")
+  endif()
+elseif(LOCOMO_SIMD MATCHES "^(avx2|sse2)$")
+  set(LOCOMO_SIMD_USED "${LOCOMO_SIMD}")
+else()
+  message(FATAL_ERROR "LOCOMO_SIMD must be auto, avx2 or sse2 (got '${LOCOMO_SIMD}')")
+endif()
+message(STATUS "locomo SIMD: ${LOCOMO_SIMD_USED}")
 
 # Python, nanobind and Pinocchio all come from the active Python environment (PyPI wheels).
 find_package(Python 3.9 COMPONENTS Interpreter Development.Module REQUIRED)
@@ -30,6 +52,10 @@ add_library(locomo_core STATIC cpp/src/core.cpp cpp/src/solvers.cpp)
 target_include_directories(locomo_core PUBLIC cpp/include)
 target_link_libraries(locomo_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
 target_compile_definitions(locomo_core PUBLIC EIGEN_DONT_PARALLELIZE)
+if(LOCOMO_SIMD_USED STREQUAL "avx2")
+  target_compile_options(locomo_core PUBLIC -mavx2 -mfma)
+  target_compile_definitions(locomo_core PUBLIC EIGEN_MAX_ALIGN_BYTES=16 EIGEN_MALLOC_ALREADY_ALIGNED=1)
+endif()
 target_compile_options(locomo_core PRIVATE -Wall -Wextra)
 
 # Multibody: Pinocchio. Few TUs: each one that includes Pinocchio's algorithms takes ~30–80 s.
@@ -47,6 +73,11 @@ target_compile_definitions(_core PRIVATE LOCOMO_WITH_MULTIBODY)
 set_target_properties(_core PROPERTIES INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib;${CMEEL_PREFIX}/lib"
                                        BUILD_WITH_INSTALL_RPATH OFF)
 install(TARGETS _core LIBRARY DESTINATION locomo)
+# What the build chose, read by locomo/__init__.py before it loads _core (an AVX2 build on a CPU
+# without AVX2 gets a clear ImportError instead of an illegal instruction).
+file(WRITE "${CMAKE_CURRENT_BINARY_DIR}/_build_config.py"
+     "# Written by CMake at build time.\nSIMD = \"${LOCOMO_SIMD_USED}\"\n")
+install(FILES "${CMAKE_CURRENT_BINARY_DIR}/_build_config.py" DESTINATION locomo)
 
 # Counts heap allocations (LD_PRELOAD) for the no-allocation tests.
 add_library(locomo_alloc_counter SHARED tests/support/alloc_counter.c)

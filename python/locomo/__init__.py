@@ -3,7 +3,27 @@
 The C++ core (action models, contact dynamics, DDP-family solvers) is exposed from ``locomo._core``;
 everything is re-exported here, so ``locomo.SolverFDDP`` etc. work directly.
 """
-from . import _core
+from ._build_config import SIMD  # the instruction set the C++ core was built for: "avx2" or "sse2"
+
+
+def _cpu_flags():
+    """The CPU's feature flags (Linux), or None where they can't be read."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return None
+
+
+_flags = _cpu_flags()
+if SIMD == "avx2" and _flags is not None and not {"avx2", "fma"} <= _flags:
+    raise ImportError("locomo was built for AVX2+FMA, which this CPU lacks: rebuild it here "
+                      "(pip install . builds for the machine it runs on, or pass -Ccmake.define.LOCOMO_SIMD=sse2)")
+
+from . import _core  # noqa: E402
 from ._core import *  # noqa: F401,F403
 
 from . import limits, robots  # noqa: E402,F401  (locomo.robots.load, locomo.limits.state_limits)
