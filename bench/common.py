@@ -24,4 +24,5 @@ def machine():
                     break
     except OSError:
         pass
-    return f"{cpu}, {os.cpu_count()} cores"
+    import locomo
+    return f"{cpu}, {os.cpu_count()} cores, locomo built for {locomo.SIMD}"

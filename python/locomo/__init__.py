@@ -18,10 +18,14 @@ def _cpu_flags():
     return None
 
 
-_flags = _cpu_flags()
-if SIMD == "avx2" and _flags is not None and not {"avx2", "fma"} <= _flags:
-    raise ImportError("locomo was built for AVX2+FMA, which this CPU lacks: rebuild it here "
-                      "(pip install . builds for the machine it runs on, or pass -Ccmake.define.LOCOMO_SIMD=sse2)")
+def _check_cpu(simd, flags):
+    """An AVX2 build on a CPU without AVX2+FMA would die of an illegal instruction: refuse it clearly."""
+    if simd == "avx2" and flags is not None and not {"avx2", "fma"} <= flags:
+        raise ImportError("locomo was built for AVX2+FMA, which this CPU lacks: rebuild it on this machine "
+                          "(pip install . builds for the CPU it runs on) or with -Ccmake.define.LOCOMO_SIMD=sse2")
+
+
+_check_cpu(SIMD, _cpu_flags())
 
 from . import _core  # noqa: E402
 from ._core import *  # noqa: F401,F403
