@@ -7,7 +7,7 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
-set(CMAKE_CXX_FLAGS_RELEASE "-O2 -DNDEBUG")
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
 # SIMD width of our Eigen code: AVX2+FMA when the building machine has them (auto), or the x86-64
 # baseline (sse2). Never -march=native: AVX code must keep the ABI of the prebuilt SSE2 libpinocchio.

@@ -149,14 +149,17 @@ def test_box_qp_clamps_and_solves():
     np.testing.assert_allclose(solver.us[0], ref.x, atol=1e-6)
 
 
-def test_threads_give_identical_results():
+def test_threads_give_the_same_results():
+    """Same iterates at 1 and 2 threads, to rounding: with AVX2, Eigen's vectorized sums start at the first
+    32-byte aligned entry, and buffers (16-byte aligned, as libpinocchio's ABI requires) land differently."""
     p1, p2 = cartpole_problem(), cartpole_problem()
     p2.nthreads = 2
     s1, s2 = locomo.SolverFDDP(p1), locomo.SolverFDDP(p2)
     s1.solve(max_iter=50)
     s2.solve(max_iter=50)
     assert s1.iter == s2.iter
-    np.testing.assert_array_equal(stack(s1.xs), stack(s2.xs))
+    np.testing.assert_allclose(stack(s1.xs), stack(s2.xs), rtol=1e-10, atol=1e-12)
+    assert s1.cost == pytest.approx(s2.cost, rel=1e-12)
 
 
 def test_logger_and_verbose(capfd):
