@@ -9,13 +9,14 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
-# SIMD width of our Eigen code: AVX2+FMA when the building machine has them (auto), or the x86-64
-# baseline (sse2). Never -march=native: AVX code must keep the ABI of the prebuilt SSE2 libpinocchio.
+# SIMD width of our Eigen code: AVX2+FMA when the building machine has them (auto), else the baseline
+# of the architecture. Never -march=native: AVX code must keep the Eigen ABI of the prebuilt
+# libpinocchio (built for the x86-64 baseline):
 #  - EIGEN_MAX_ALIGN_BYTES=16 keeps the layout of every Eigen member (pinocchio::Model, Data, ...);
 #  - EIGEN_MALLOC_ALREADY_ALIGNED=1 keeps plain malloc/free. Without it AVX Eigen frees through its own
 #    32-byte aligned allocator the buffers that libpinocchio allocated with malloc (a segfault, seen).
 # Eigen assumes only EIGEN_MAX_ALIGN_BYTES for heap buffers, which glibc's malloc (16 bytes) gives.
-set(LOCOMO_SIMD "auto" CACHE STRING "SIMD instruction set of the C++ core: auto, avx2 or sse2")
+set(LOCOMO_SIMD "auto" CACHE STRING "SIMD instruction set of the C++ core: auto, avx2 or baseline")
 if(LOCOMO_SIMD STREQUAL "auto")
   include(CheckCXXSourceRuns)
   check_cxx_source_runs("int main() { return !(__builtin_cpu_supports(\"avx2\") && __builtin_cpu_supports(\"fma\")); }"
@@ -23,12 +24,12 @@ if(LOCOMO_SIMD STREQUAL "auto")
   if(LOCOMO_HOST_HAS_AVX2 AND CMAKE_SYSTEM_NAME STREQUAL "Linux" AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
     set(LOCOMO_SIMD_USED "avx2")
   else()
-    set(LOCOMO_SIMD_USED "sse2")
+    set(LOCOMO_SIMD_USED "baseline")
   endif()
-elseif(LOCOMO_SIMD MATCHES "^(avx2|sse2)$")
+elseif(LOCOMO_SIMD MATCHES "^(avx2|baseline)$")
   set(LOCOMO_SIMD_USED "${LOCOMO_SIMD}")
 else()
-  message(FATAL_ERROR "LOCOMO_SIMD must be auto, avx2 or sse2 (got '${LOCOMO_SIMD}')")
+  message(FATAL_ERROR "LOCOMO_SIMD must be auto, avx2 or baseline (got '${LOCOMO_SIMD}')")
 endif()
 message(STATUS "locomo SIMD: ${LOCOMO_SIMD_USED}")
 

@@ -136,9 +136,9 @@ def test_overflowing_rollout_is_non_finite():
 
 
 def test_avx2_build_refuses_a_cpu_without_avx2():
-    assert locomo.SIMD in ("avx2", "sse2")
+    assert locomo.SIMD in ("avx2", "baseline")
     with pytest.raises(ImportError, match="built for AVX2\\+FMA, which this CPU lacks"):
         locomo._check_cpu("avx2", {"sse2", "avx"})
     locomo._check_cpu("avx2", {"sse2", "avx", "avx2", "fma"})
     locomo._check_cpu("avx2", None)  # flags unreadable: no guess
-    locomo._check_cpu("sse2", {"sse2"})
+    locomo._check_cpu("baseline", {"sse2"})

@@ -3,7 +3,7 @@
 The C++ core (action models, contact dynamics, DDP-family solvers) is exposed from ``locomo._core``;
 everything is re-exported here, so ``locomo.SolverFDDP`` etc. work directly.
 """
-from ._build_config import SIMD  # the instruction set the C++ core was built for: "avx2" or "sse2"
+from ._build_config import SIMD  # the instruction set the C++ core was built for: "avx2" or "baseline"
 
 
 def _cpu_flags():
@@ -22,7 +22,7 @@ def _check_cpu(simd, flags):
     """An AVX2 build on a CPU without AVX2+FMA would die of an illegal instruction: refuse it clearly."""
     if simd == "avx2" and flags is not None and not {"avx2", "fma"} <= flags:
         raise ImportError("locomo was built for AVX2+FMA, which this CPU lacks: rebuild it on this machine "
-                          "(pip install . builds for the CPU it runs on) or with -Ccmake.define.LOCOMO_SIMD=sse2")
+                          "(pip install . builds for the CPU it runs on) or with -Ccmake.define.LOCOMO_SIMD=baseline")
 
 
 _check_cpu(SIMD, _cpu_flags())
