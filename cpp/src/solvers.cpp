@@ -234,7 +234,7 @@ SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions option
   xnext_ = problem_->x0();
 }
 
-void SolverDDP::computeGaps() {
+void Solver::computeGaps() {
   const std::size_t T = problem_->T();
   const auto& models = problem_->running_models();
   const auto& datas = problem_->running_datas();
@@ -253,8 +253,10 @@ bool SolverDDP::evaluate(bool recalc) {
   }
   data_current_ = true;
   if (!std::isfinite(cost_)) return false;
-  ScopedTimer timer(timings_.calc_diff);
-  problem_->calcDiff(xs_, us_);
+  {
+    ScopedTimer timer(timings_.calc_diff);
+    problem_->calcDiff(xs_, us_);
+  }
   computeGaps();
   if (is_feasible_ || gap_norm_ == 0.) {
     is_feasible_ = true;
@@ -704,12 +706,7 @@ bool SolverKKT::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
       problem_->calcDiff(xs_, us_);
     }
     ScopedTimer step_timer(timings_.backward);  // the rest of the iteration: gaps, KKT assembly, LU, step
-    models[0]->state()->diff(xs_[0], problem_->x0(), fs_[0]);
-    for (std::size_t t = 0; t < T; ++t) {
-      const auto& state = t + 1 < T ? models[t + 1]->state() : problem_->terminal_model()->state();
-      state->diff(xs_[t + 1], datas[t]->xnext, fs_[t + 1]);
-    }
-    gap_norm_ = gapsInfNorm();
+    computeGaps();
     std::vector<Eigen::Triplet<double>> trip;
     auto add_block = [&](long r0, long c0, const MatrixXd& B, double s, bool sym) {
       for (long i = 0; i < B.rows(); ++i)

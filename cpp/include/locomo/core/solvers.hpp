@@ -108,6 +108,8 @@ class Solver {
   void notifyStart();
   void notifyIteration();
   double gapsInfNorm() const;
+  /// fs_ = the gaps of (xs_, us_) from the problem datas' xnext, and gap_norm_ their ∞-norm.
+  void computeGaps();
 
   std::shared_ptr<ShootingProblem> problem_;
   std::vector<VectorXd> xs_, us_, fs_, k_;
@@ -175,7 +177,6 @@ class SolverDDP : public Solver {
   void expectedImprovement();
   /// Nonlinear rollout for step α into xs_try_, us_try_; returns the cost (inf if non-finite).
   double forwardPass(double alpha);
-  void computeGaps();
   void clampControl(std::size_t t, VecOut u) const;
 
   DDPOptions options_;
