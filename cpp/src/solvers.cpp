@@ -335,6 +335,18 @@ void SolverDDP::denseQFunction(std::size_t t, const ActionData& d, bool two_thre
   }
 }
 
+/// out = Bᵀ X for an Euler node, B = [dt² Jdx_q; dt I] with Jdx_q = blockdiag(Ddx, I) (see
+/// eulerQFunction): dt² times the q rows of X (through Ddx), plus dt times its v rows. X has 2n rows,
+/// out n (matrices or vectors).
+template <class DdxBlock, class In, class Out>
+static void multiply_Bt(const DdxBlock& Ddx, double dt, const In& X, Out&& out) {
+  const int k = int(Ddx.rows()), n = int(out.rows()), m = n - k;
+  const double dt2 = dt * dt;
+  out.topRows(k).noalias() = dt2 * Ddx.transpose() * X.topRows(k);
+  out.bottomRows(m) = dt2 * X.middleRows(k, m);
+  out += dt * X.bottomRows(n);
+}
+
 // Symplectic Euler on x = (q, v) (IntegratedActionModelEuler): with A = ∂a/∂x, Au = ∂a/∂u (the
 // differential model's Fx, Fu), Jx_q = blockdiag(Dx, I), Jdx_q = blockdiag(Ddx, I) (k × k blocks),
 //   Fx = E + B A,  Fu = B Au,  E = [[Jx_q, dt Jdx_q], [0, I]],  B = [dt² Jdx_q; dt I].
@@ -369,19 +381,13 @@ void SolverDDP::eulerQFunction(std::size_t t, const ActionData& data, double dt,
         Wq.leftCols(k).noalias() = V.leftCols(k) * Dx;
         Wq.rightCols(m) = V.middleCols(k, m);
         Wq.noalias() += VB * A.leftCols(n);
-        auto BtWq = BtW.leftCols(n);
-        BtWq.topRows(k).noalias() = dt2 * Ddx.transpose() * Wq.topRows(k);
-        BtWq.bottomRows(m) = dt2 * Wq.middleRows(k, m);
-        BtWq += dt * Wq.bottomRows(n);
+        multiply_Bt(Ddx, dt, Wq, BtW.leftCols(n));
       },
       [&] {
         auto Wv = W.rightCols(n);  // V B / dt + (V B) A[:, v]
         Wv = VB / dt;
         Wv.noalias() += VB * A.rightCols(n);
-        auto BtWv = BtW.rightCols(n);
-        BtWv.topRows(k).noalias() = dt2 * Ddx.transpose() * Wv.topRows(k);
-        BtWv.bottomRows(m) = dt2 * Wv.middleRows(k, m);
-        BtWv += dt * Wv.bottomRows(n);
+        multiply_Bt(Ddx, dt, Wv, BtW.rightCols(n));
       });
   run_both(
       two_threads && nu > 0,
@@ -397,11 +403,8 @@ void SolverDDP::eulerQFunction(std::size_t t, const ActionData& data, double dt,
         if (nu == 0) return;
         Qux = d.Lxu.transpose();
         Qux.noalias() += Au.transpose() * BtW;
-        // Bᵀ V B = dt² Jdx_qᵀ (V B)[q, :] + dt (V B)[v, :]
         auto BtVB = riccati_.BtVB.topLeftCorner(n, n);
-        BtVB.topRows(k).noalias() = dt2 * Ddx.transpose() * VB.topRows(k);
-        BtVB.bottomRows(m) = dt2 * VB.middleRows(k, m);
-        BtVB += dt * VB.bottomRows(n);
+        multiply_Bt(Ddx, dt, VB, BtVB);
         auto BtVBAu = riccati_.BtVBAu.topLeftCorner(n, nu);
         BtVBAu.noalias() = BtVB * Au;
         Quu = d.Luu;
@@ -410,9 +413,7 @@ void SolverDDP::eulerQFunction(std::size_t t, const ActionData& data, double dt,
   // Qx = ℓx + Eᵀ V'x + Aᵀ (Bᵀ V'x),  Qu = ℓu + Auᵀ (Bᵀ V'x)  (V'x at the end of the gap)
   const VectorXd& Vxp = Vxp_[t + 1];
   auto BtVxp = riccati_.BtVxp.head(n);
-  BtVxp.head(k).noalias() = dt2 * Ddx.transpose() * Vxp.head(k);
-  BtVxp.tail(m) = dt2 * Vxp.segment(k, m);
-  BtVxp += dt * Vxp.tail(n);
+  multiply_Bt(Ddx, dt, Vxp, BtVxp);
   Qx_[t] = d.Lx;
   Qx_[t].head(k).noalias() += Dx.transpose() * Vxp.head(k);
   Qx_[t].segment(k, m) += Vxp.segment(k, m);
