@@ -53,19 +53,21 @@ void init_constraint_data(const Set& set, int ndx, int nu, std::vector<FrameCons
   }
 }
 
-/// M = U D Uᵀ (Pinocchio's sparse Cholesky of data.M), W = D^-1/2 U⁻¹ Jcᵀ and the Cholesky factor of
-/// the Schur complement Jc M⁻¹ Jcᵀ + ρ I = Wᵀ W + ρ I (in place, lower triangle). Returns false if it
-/// is not positive definite (rank-deficient Jc without damping).
+/// M = U D Uᵀ (Pinocchio's sparse Cholesky of data.M), its inverse factor R = D^-1/2 U⁻¹ (dense, upper
+/// triangular: M⁻¹ = Rᵀ R), W = R Jcᵀ and the Cholesky factor of the Schur complement
+/// Jc M⁻¹ Jcᵀ + ρ I = Wᵀ W + ρ I (in place, lower triangle). Returns false if it is not positive definite
+/// (rank-deficient Jc without damping).
 bool factorize_kkt(const pinocchio::Model& model, pinocchio::Data& pin, ConstraintKKTData& k, double damping) {
   pinocchio::cholesky::decompose(model, pin);
+  // dense triangular kernels beat the sparse per-column ones (Uiv, computeMinv) at these sizes
+  k.Minv_factor.setIdentity();
+  pin.U.triangularView<Eigen::UnitUpper>().solveInPlace(k.Minv_factor);
+  k.Minv_factor = pin.Dinv.cwiseSqrt().asDiagonal() * k.Minv_factor;
   const int nc = k.nc;
   k.solved = true;
   if (nc == 0) return true;
   auto W = k.W.leftCols(nc);
-  W = k.Jc.topRows(nc).transpose();
-  pinocchio::cholesky::Uiv(model, pin, W);
-  k.sqrt_Dinv = pin.Dinv.cwiseSqrt();
-  W = k.sqrt_Dinv.asDiagonal() * W;
+  W.noalias() = k.Minv_factor.triangularView<Eigen::Upper>() * k.Jc.topRows(nc).transpose();
   Eigen::Ref<MatrixXd> S = k.schur.topLeftCorner(nc, nc);
   S.triangularView<Eigen::Lower>() = W.transpose() * W;
   S.diagonal().array() += damping;
@@ -192,9 +194,18 @@ FrameConstraintModel::FrameConstraintModel(std::shared_ptr<StateMultibody> state
     throw std::invalid_argument(std::string(kind) + ": reference frame must be LOCAL or LOCAL_WORLD_ALIGNED");
   frame_id_ = state_->robot()->frame_id(frame);
   frame_name_ = frame;
-  joint_id_ = state_->model().frames[frame_id_].parentJoint;
+  const auto& model = state_->model();
+  joint_id_ = model.frames[frame_id_].parentJoint;
   if (joint_id_ == 0)
     throw std::invalid_argument(std::string(kind) + " frame '" + frame + "' is attached to the universe (fixed)");
+  for (pinocchio::JointIndex j : model.supports[joint_id_]) {  // root first
+    const int start = model.idx_vs[j], size = model.nvs[j];
+    if (size == 0) continue;
+    if (!support_columns_.empty() && support_columns_.back().start + support_columns_.back().size == start)
+      support_columns_.back().size += size;
+    else
+      support_columns_.push_back({start, size});
+  }
 }
 
 void FrameConstraintModel::addJointForce(const pinocchio::Data& pin, const VecRef& force,
@@ -214,15 +225,22 @@ void FrameConstraintModel::addJointForce(const pinocchio::Data& pin, const VecRe
 void FrameConstraintModel::addForceDerivative(FrameConstraintData& d, pinocchio::Data& pin,
                                               const VecRef& force) const {
   if (reference_frame_ == pinocchio::LOCAL) return;
-  // RNEA holds −Jᵀ f_local; with f_local = oRfᵀ λ at fixed λ: ∂f_local = [f_local]× Jω dq
+  // RNEA holds −Jᵀ f_local; with f_local = oRfᵀ λ at fixed λ: ∂f_local = [f_local]× Jω dq.
+  // Both Jacobians vanish outside the support columns, so only those blocks of ∂RNEA/∂q change.
   const Eigen::Matrix3d& R = pin.oMf[frame_id_].rotation();
-  const Eigen::Vector3d f_lin = R.transpose() * force.head<3>();
-  d.fJf_df.topRows<3>().noalias() = pinocchio::skew(f_lin) * d.fJf.bottomRows<3>();
-  if (dimension_ == 6) {
-    const Eigen::Vector3d f_ang = R.transpose() * force.tail<3>();
-    d.fJf_df.bottomRows<3>().noalias() = pinocchio::skew(f_ang) * d.fJf.bottomRows<3>();
+  const Eigen::Matrix3d f_lin = pinocchio::skew(Eigen::Vector3d(R.transpose() * force.head<3>()));
+  const Eigen::Matrix3d f_ang =
+      dimension_ == 6 ? pinocchio::skew(Eigen::Vector3d(R.transpose() * force.tail<3>())) : Eigen::Matrix3d::Zero();
+  for (const ColumnRange& c : support_columns_) {
+    const auto Jw = d.fJf.bottomRows<3>().middleCols(c.start, c.size);
+    d.fJf_df.topRows<3>().middleCols(c.start, c.size).noalias() = f_lin * Jw;
+    if (dimension_ == 6) d.fJf_df.bottomRows<3>().middleCols(c.start, c.size).noalias() = f_ang * Jw;
   }
-  pin.dtau_dq.noalias() -= d.fJf.topRows(dimension_).transpose() * d.fJf_df.topRows(dimension_);
+  for (const ColumnRange& r : support_columns_)
+    for (const ColumnRange& c : support_columns_)
+      pin.dtau_dq.block(r.start, c.start, r.size, c.size).noalias() -=
+          d.fJf.topRows(dimension_).middleCols(r.start, r.size).transpose() *
+          d.fJf_df.topRows(dimension_).middleCols(c.start, c.size);
 }
 
 void FrameConstraintModel::rotate_rows(const pinocchio::Data& pin, const MatRef& in, MatOut out) const {
@@ -466,7 +484,7 @@ void DifferentialActionModelFreeFwdDynamics::calcDynamicsDiff(DifferentialAction
 
 // ---------------------------------------------------------------- contact forward dynamics
 ConstraintKKTData::ConstraintKKTData(int nv, int nc_total, int ncols)
-    : Jc(MatrixXd::Zero(nc_total, nv)), W(MatrixXd::Zero(nv, nc_total)), sqrt_Dinv(VectorXd::Zero(nv)),
+    : Jc(MatrixXd::Zero(nc_total, nv)), W(MatrixXd::Zero(nv, nc_total)), Minv_factor(MatrixXd::Zero(nv, nv)),
       schur(MatrixXd::Zero(nc_total, nc_total)), drift(VectorXd::Zero(nc_total)), lambda(VectorXd::Zero(nc_total)),
       dconstraint_dx(MatrixXd::Zero(nc_total, 2 * nv)), rhs(MatrixXd::Zero(nv, ncols)), Minv(MatrixXd::Zero(nv, nv)),
       Sinv(MatrixXd::Zero(nc_total, nc_total)), SinvJc(MatrixXd::Zero(nc_total, nv)),
@@ -595,9 +613,9 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
     //   Y = M⁻¹ [−∂RNEA/∂q, −∂RNEA/∂v, S],  ∂λ = −(Jc M⁻¹ Jcᵀ + ρ I)⁻¹ ([∂(Jc a + a0)/∂x, 0] + Jc Y),
     //   ∂a = Y + M⁻¹ Jcᵀ ∂λ
     // All through explicit inverses, which turn the many right-hand sides into plain products:
-    // M⁻¹ from calc's sparse factor M = U D Uᵀ (same q), S⁻¹ from calc's Cholesky factor of S.
+    // M⁻¹ = Rᵀ R from calc's factor R = D^-1/2 U⁻¹ (same q), S⁻¹ from calc's Cholesky factor of S.
     const int ny = ndx + nu_;
-    pinocchio::cholesky::computeMinv(model, pin, k.Minv);
+    k.Minv.noalias() = k.Minv_factor.transpose() * k.Minv_factor;
     auto Y = k.rhs.leftCols(ny);
     Y.leftCols(nv).noalias() = -k.Minv * pin.dtau_dq;
     Y.middleCols(nv, nv).noalias() = -k.Minv * pin.dtau_dv;

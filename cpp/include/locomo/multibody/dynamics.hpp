@@ -51,8 +51,8 @@ struct ConstraintKKTData {
   int nc = 0;                  // active rows at the last calc
   bool solved = false;         // false when the Schur complement was not positive definite
   MatrixXd Jc;                 // nc_total × nv
-  MatrixXd W;                  // nv × nc_total: D^-1/2 U⁻¹ Jcᵀ with M = U D Uᵀ, so Jc M⁻¹ Jcᵀ = Wᵀ W
-  VectorXd sqrt_Dinv;          // nv
+  MatrixXd W;                  // nv × nc_total: R Jcᵀ, so Jc M⁻¹ Jcᵀ = Wᵀ W
+  MatrixXd Minv_factor;        // nv × nv: R = D^-1/2 U⁻¹ with M = U D Uᵀ (upper triangular), M⁻¹ = Rᵀ R
   MatrixXd schur;              // nc_total × nc_total: its lower triangle holds the Cholesky factor
   VectorXd drift, lambda;      // nc_total
   MatrixXd dconstraint_dx;     // nc_total × ndx: ∂(constraint)/∂x
