@@ -53,15 +53,32 @@ void init_constraint_data(const Set& set, int ndx, int nu, std::vector<FrameCons
   }
 }
 
+/// X = U⁻¹ for an upper-triangular U (unit diagonal if `unit`), by back-substitution on the columns of
+/// the identity. Skips the zero entries of each column, so it keeps the sparsity of a kinematic tree's
+/// factor (column j of U⁻¹ is nonzero only at the ancestors of j). At these sizes (n ≤ ~40) this beats
+/// Eigen's blocked triangular solve.
+template <class In, class Out>
+void invert_upper_triangular(const In& U, bool unit, Out& X) {
+  const Eigen::Index n = U.rows();
+  X.setZero();
+  for (Eigen::Index j = 0; j < n; ++j) {
+    auto x = X.col(j);
+    x[j] = 1.;
+    for (Eigen::Index k = j; k >= 0; --k) {
+      if (!unit) x[k] /= U(k, k);
+      if (x[k] != 0.) x.head(k).noalias() -= x[k] * U.col(k).head(k);
+    }
+  }
+}
+
 /// M = U D Uᵀ (Pinocchio's sparse Cholesky of data.M), its inverse factor R = D^-1/2 U⁻¹ (dense, upper
 /// triangular: M⁻¹ = Rᵀ R), W = R Jcᵀ and the Cholesky factor of the Schur complement
 /// Jc M⁻¹ Jcᵀ + ρ I = Wᵀ W + ρ I (in place, lower triangle). Returns false if it is not positive definite
 /// (rank-deficient Jc without damping).
 bool factorize_kkt(const pinocchio::Model& model, pinocchio::Data& pin, ConstraintKKTData& k, double damping) {
   pinocchio::cholesky::decompose(model, pin);
-  // dense triangular kernels beat the sparse per-column ones (Uiv, computeMinv) at these sizes
-  k.Minv_factor.setIdentity();
-  pin.U.triangularView<Eigen::UnitUpper>().solveInPlace(k.Minv_factor);
+  // one explicit inverse beats Pinocchio's per-column kernels (Uiv, computeMinv) at these sizes
+  invert_upper_triangular(pin.U, true, k.Minv_factor);
   k.Minv_factor = pin.Dinv.cwiseSqrt().asDiagonal() * k.Minv_factor;
   const int nc = k.nc;
   k.solved = true;
@@ -487,7 +504,8 @@ ConstraintKKTData::ConstraintKKTData(int nv, int nc_total, int ncols)
     : Jc(MatrixXd::Zero(nc_total, nv)), W(MatrixXd::Zero(nv, nc_total)), Minv_factor(MatrixXd::Zero(nv, nv)),
       schur(MatrixXd::Zero(nc_total, nc_total)), drift(VectorXd::Zero(nc_total)), lambda(VectorXd::Zero(nc_total)),
       dconstraint_dx(MatrixXd::Zero(nc_total, 2 * nv)), rhs(MatrixXd::Zero(nv, ncols)), Minv(MatrixXd::Zero(nv, nv)),
-      Sinv(MatrixXd::Zero(nc_total, nc_total)), SinvJc(MatrixXd::Zero(nc_total, nv)),
+      Sinv(MatrixXd::Zero(nc_total, nc_total)), schur_factor_inv(MatrixXd::Zero(nc_total, nc_total)),
+      SinvJc(MatrixXd::Zero(nc_total, nv)),
       dlambda(MatrixXd::Zero(nc_total, ncols)) {}
 
 DifferentialActionDataContactFwdDynamics::DifferentialActionDataContactFwdDynamics(
@@ -629,9 +647,11 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
       const auto Jc = k.Jc.topRows(nc);
       auto MinvJt = k.rhs.middleCols(ny, nc);
       MinvJt.noalias() = k.Minv * Jc.transpose();
+      // S⁻¹ = L⁻ᵀ L⁻¹ = X Xᵀ with S = L Lᵀ (calc's factor) and X = (Lᵀ)⁻¹
+      auto X = k.schur_factor_inv.topLeftCorner(nc, nc);
+      invert_upper_triangular(k.schur.topLeftCorner(nc, nc).transpose(), false, X);
       auto Sinv = k.Sinv.topLeftCorner(nc, nc);
-      Sinv.setIdentity();
-      schur_solve_in_place(k, Sinv);
+      Sinv.noalias() = X * X.transpose();
       auto SinvJc = k.SinvJc.topRows(nc);
       SinvJc.noalias() = Sinv * Jc;
       auto dl = k.dlambda.topLeftCorner(nc, ny);

@@ -58,7 +58,9 @@ struct ConstraintKKTData {
   MatrixXd dconstraint_dx;     // nc_total × ndx: ∂(constraint)/∂x
   MatrixXd rhs;                // nv × ncols: M⁻¹ times the derivative right-hand sides (last nc_total: M⁻¹Jcᵀ)
   MatrixXd Minv;               // nv × nv: M⁻¹, for the many right-hand sides of the derivatives
-  MatrixXd Sinv, SinvJc;       // (Jc M⁻¹ Jcᵀ + ρ I)⁻¹ and its product with Jc
+  MatrixXd Sinv;               // S⁻¹ = (Jc M⁻¹ Jcᵀ + ρ I)⁻¹
+  MatrixXd schur_factor_inv;   // (Lᵀ)⁻¹ with S = L Lᵀ, so S⁻¹ = (Lᵀ)⁻¹ (Lᵀ)⁻ᵀ
+  MatrixXd SinvJc;             // S⁻¹ Jc
   MatrixXd dlambda;            // nc_total × ncols
   std::vector<pinocchio::Force> fext;  // per joint (LOCAL)
 };
