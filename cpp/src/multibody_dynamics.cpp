@@ -15,6 +15,7 @@
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/spatial.hpp>
 
+#include "locomo/core/linalg.hpp"
 #include "locomo/multibody/impulse.hpp"
 
 namespace locomo {
@@ -50,24 +51,6 @@ void init_constraint_data(const Set& set, int ndx, int nu, std::vector<FrameCons
     f.dforce_dx = MatrixXd::Zero(f.dimension, ndx);
     f.dforce_du = MatrixXd::Zero(f.dimension, nu);
     forces.push_back(std::move(f));
-  }
-}
-
-/// X = U⁻¹ for an upper-triangular U (unit diagonal if `unit`), by back-substitution on the columns of
-/// the identity. Skips the zero entries of each column, so it keeps the sparsity of a kinematic tree's
-/// factor (column j of U⁻¹ is nonzero only at the ancestors of j). At these sizes (n ≤ ~40) this beats
-/// Eigen's blocked triangular solve.
-template <class In, class Out>
-void invert_upper_triangular(const In& U, bool unit, Out& X) {
-  const Eigen::Index n = U.rows();
-  X.setZero();
-  for (Eigen::Index j = 0; j < n; ++j) {
-    auto x = X.col(j);
-    x[j] = 1.;
-    for (Eigen::Index k = j; k >= 0; --k) {
-      if (!unit) x[k] /= U(k, k);
-      if (x[k] != 0.) x.head(k).noalias() -= x[k] * U.col(k).head(k);
-    }
   }
 }
 

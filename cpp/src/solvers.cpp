@@ -2,6 +2,7 @@
 #include "locomo/core/solvers.hpp"
 
 #include "locomo/core/integrator.hpp"
+#include "locomo/core/linalg.hpp"
 
 #include <Eigen/SparseCore>
 #include <Eigen/SparseLU>
@@ -225,6 +226,8 @@ SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions option
   riccati_.FuTVxx = MatrixXd::Zero(max_nu, max_ndx);
   riccati_.Qux = MatrixXd::Zero(max_nu, max_ndx);
   riccati_.Quu = MatrixXd::Zero(max_nu, max_nu);
+  riccati_.LtInv = MatrixXd::Zero(max_nu, max_nu);
+  riccati_.QuuInv = MatrixXd::Zero(max_nu, max_nu);
   const int max_nv = (max_ndx + 1) / 2;
   riccati_.VB = MatrixXd::Zero(max_ndx, max_nv);
   riccati_.BtW = MatrixXd::Zero(max_nv, max_ndx);
@@ -482,13 +485,17 @@ bool SolverDDP::backwardPass() {
         add_symmetric_product(Vxx_[t], K_[t].transpose(), QuuK_Qux);
         add_symmetric_product(Vxx_[t], Qux.transpose(), K_[t]);
       } else {
-        Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Quu);  // in place
+        Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Quu);  // in place: L in the lower triangle
         if (llt.info() != Eigen::Success) return false;
-        // k = −Quu⁻¹ Qu, K = −Quu⁻¹ Qux;  Vx = Qx + Quxᵀ k, Vxx = Qxx + Quxᵀ K
-        k_[t] = -Qu_[t];
-        llt.solveInPlace(k_[t]);
-        K_[t] = -Qux;
-        llt.solveInPlace(K_[t]);
+        // k = −Quu⁻¹ Qu, K = −Quu⁻¹ Qux;  Vx = Qx + Quxᵀ k, Vxx = Qxx + Quxᵀ K.
+        // Quu⁻¹ = X Xᵀ with X = (Lᵀ)⁻¹: one small inverse and plain products cost less than the
+        // triangular solves with ndx + 1 right-hand sides.
+        auto X = riccati_.LtInv.topLeftCorner(nu, nu);
+        invert_upper_triangular(Quu.transpose(), false, X);
+        auto QuuInv = riccati_.QuuInv.topLeftCorner(nu, nu);
+        QuuInv.noalias() = X * X.transpose();
+        k_[t].noalias() = -QuuInv * Qu_[t];
+        K_[t].noalias() = -QuuInv * Qux;
         stop_ += Qu_[t].squaredNorm();
         Vx_[t].noalias() += Qux.transpose() * k_[t];
         add_symmetric_product(Vxx_[t], Qux.transpose(), K_[t]);
