@@ -6,7 +6,11 @@
 
 #include <Eigen/SparseCore>
 #include <Eigen/SparseLU>
+#include <omp.h>
+
+#include <atomic>
 #include <cstdio>
+#include <thread>
 
 namespace locomo {
 
@@ -197,6 +201,7 @@ SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions option
   };
   xs_try_ = xs_;
   us_try_ = us_;
+  diff_ready_ = std::make_unique<std::atomic<bool>[]>(T);
   for (std::size_t t = 0; t <= T; ++t) {
     const int ndx = ndx_at(t);
     Vx_.push_back(VectorXd::Zero(ndx));
@@ -258,7 +263,12 @@ bool SolverDDP::evaluate(bool recalc) {
   if (!std::isfinite(cost_)) return false;
   {
     ScopedTimer timer(timings_.calc_diff);
-    problem_->calcDiff(xs_, us_);
+    if (problem_->nthreads() == 1) {
+      problem_->calcDiff(xs_, us_);
+    } else {  // the running nodes: overlapped with the backward pass (pipelinedBackwardPass)
+      problem_->terminal_model()->calcDiff(*problem_->terminal_data(), xs_.back());
+      pending_diff_ = long(problem_->T()) - 1;
+    }
   }
   computeGaps();
   if (is_feasible_ || gap_norm_ == 0.) {
@@ -428,19 +438,68 @@ void SolverDDP::eulerQFunction(std::size_t t, const ActionData& data, double dt,
   }
 }
 
-bool SolverDDP::backwardPass() {
-  ScopedTimer timer(timings_.backward);
+void SolverDDP::startBackwardPass() {
   const std::size_t T = problem_->T();
-  const auto& models = problem_->running_models();
-  const auto& datas = problem_->running_datas();
   const auto& dT = *problem_->terminal_data();
   Vx_[T] = dT.Lx;
   Vxx_[T] = dT.Lxx;
   Vxx_[T].diagonal().array() += reg_;
   stop_ = 0.;
-  const int nthreads = problem_->nthreads();
-  for (long t = long(T) - 1; t >= 0; --t) {
-    const ActionData& d = *datas[std::size_t(t)];
+}
+
+bool SolverDDP::backwardPass() {
+  if (pending_diff_ >= 0) return pipelinedBackwardPass();
+  ScopedTimer timer(timings_.backward);
+  startBackwardPass();
+  for (long t = long(problem_->T()) - 1; t >= 0; --t)
+    if (!riccatiStep(t, problem_->nthreads() > 1)) return false;
+  return true;
+}
+
+bool SolverDDP::pipelinedBackwardPass() {
+  const long T = long(problem_->T());
+  const auto& models = problem_->running_models();
+  const auto& datas = problem_->running_datas();
+  for (long t = 0; t < T; ++t) diff_ready_[t].store(false, std::memory_order_relaxed);
+  std::atomic<long> next{pending_diff_};  // the nodes are claimed from the last one down
+  pending_diff_ = -1;
+  const auto differentiate_next = [&]() {
+    const long t = next.fetch_sub(1, std::memory_order_relaxed);
+    if (t < 0) return false;
+    const std::size_t i = std::size_t(t);
+    models[i]->calcDiff(*datas[i], xs_[i], us_[i]);
+    diff_ready_[i].store(true, std::memory_order_release);
+    return true;
+  };
+  bool ok = true;
+  double riccati_time = 0., wall_time = 0.;
+  {
+    ScopedTimer wall(wall_time);
+    startBackwardPass();
+#pragma omp parallel num_threads(problem_->nthreads())
+    {
+      if (omp_get_thread_num() == 0) {
+        for (long t = T - 1; t >= 0 && ok; --t) {
+          // while node t is still being differentiated, differentiate a later-needed one
+          while (!diff_ready_[t].load(std::memory_order_acquire))
+            if (!differentiate_next()) std::this_thread::yield();
+          ScopedTimer timer(riccati_time);
+          ok = riccatiStep(t, false);
+        }
+      }
+      while (differentiate_next()) {
+      }  // every node gets its derivatives, also after a failed step
+    }
+  }
+  timings_.backward += riccati_time;
+  timings_.calc_diff += wall_time - riccati_time;
+  return ok;
+}
+
+bool SolverDDP::riccatiStep(long t, bool allow_two_threads) {
+  const auto& models = problem_->running_models();
+  const ActionData& d = *problem_->running_datas()[std::size_t(t)];
+  {
     const int nu = models[std::size_t(t)]->nu(), ndx = int(d.Fx.cols());
     // V'x at the end of the gap: Vx' + Vxx' f̄' (gaps are zero when feasible)
     Vxp_[t + 1] = Vx_[t + 1];
@@ -449,7 +508,7 @@ bool SolverDDP::backwardPass() {
     auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
     // Qxx (lower triangle, in place in Vxx_[t]), Qux, Quu in a workspace shared by all nodes (it stays in
     // cache); on two threads for large nodes (humanoids)
-    const bool two_threads = nthreads > 1 && ndx >= 48;
+    const bool two_threads = allow_two_threads && ndx >= 48;
     const double euler_dt = euler_dt_[std::size_t(t)];
     if (use_structure && euler_dt > 0.)
       eulerQFunction(std::size_t(t), d, euler_dt, models[std::size_t(t)]->state()->dense_jacobian_block(),
@@ -503,9 +562,8 @@ bool SolverDDP::backwardPass() {
     }
     mirror_lower(Vxx_[t]);
     Vxx_[t].diagonal().array() += reg_;
-    if (!Vx_[t].allFinite() || !Vxx_[t].allFinite()) return false;
+    return Vx_[t].allFinite() && Vxx_[t].allFinite();
   }
-  return true;
 }
 
 void SolverDDP::expectedImprovement() {

@@ -9,9 +9,11 @@
 #pragma once
 
 #include <Eigen/Cholesky>
+#include <atomic>
 #include <chrono>
 #include <functional>
 #include <limits>
+#include <memory>
 #include <vector>
 
 #include "locomo/core/problem.hpp"
@@ -169,10 +171,20 @@ class SolverDDP : public Solver {
   double th_acceptstep = 0.1, th_acceptnegstep = 2., th_stepdec = 0.5, th_stepinc = 0.01, th_grad = 1e-12;
 
  protected:
-  /// calc (if needed) + calcDiff + gaps; returns false on non-finite values.
+  /// calc (if needed) + calcDiff + gaps; returns false on non-finite values. On several threads the
+  /// running nodes' calcDiff is left pending, for pipelinedBackwardPass.
   bool evaluate(bool recalc);
   /// Riccati recursion with regularization reg_; false if Quu is not positive definite.
   bool backwardPass();
+  /// The same with the pending calcDiff overlapped: the other threads differentiate the nodes from the
+  /// last one down while this one runs the Riccati step of each node as soon as its derivatives are
+  /// ready (differentiating a later node itself while it waits). Same arithmetic, same result.
+  bool pipelinedBackwardPass();
+  /// V at the terminal node, stop = 0.
+  void startBackwardPass();
+  /// The Riccati step of node t (Q-function, gains, value function); false if Quu is not positive
+  /// definite or V is not finite. allow_two_threads: large nodes split their products on two threads.
+  bool riccatiStep(long t, bool allow_two_threads);
   /// Linear rollout of the direction → d1, d2, stop.
   void expectedImprovement();
   /// Nonlinear rollout for step α into xs_try_, us_try_; returns the cost (inf if non-finite).
@@ -197,6 +209,8 @@ class SolverDDP : public Solver {
   VectorXd xnext_;
   double d1_ = 0., d2_ = 0., cost_try_ = 0.;
   bool data_current_ = false;  // problem datas hold calc at (xs_, us_)
+  long pending_diff_ = -1;     // running nodes 0 … pending_diff_ still wait for their calcDiff
+  std::unique_ptr<std::atomic<bool>[]> diff_ready_;  // per node, in pipelinedBackwardPass
 };
 
 class SolverFDDP : public SolverDDP {
