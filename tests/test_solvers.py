@@ -162,6 +162,52 @@ def test_threads_give_the_same_results():
     assert s1.cost == pytest.approx(s2.cost, rel=1e-12)
 
 
+@pytest.mark.parametrize("threads", [2, 3])
+def test_pipelined_backward_pass_equals_serial(threads):
+    """On several threads the nodes' calcDiff overlaps the backward pass; the iterates equal the one-thread
+    solve (to rounding) on a contact problem with impulse nodes, also with more threads than nodes to wait for."""
+    from locomo import scenarios
+
+    def solve(n):
+        sc = scenarios.build("anymal_trot", knots=6)
+        sc.problem.nthreads = n
+        solver = locomo.SolverFDDP(sc.problem)
+        solver.solve(sc.init_xs, sc.init_us, 4)
+        return solver
+
+    a, b = solve(1), solve(threads)
+    assert a.iter == b.iter == 4
+    np.testing.assert_allclose(stack(b.xs), stack(a.xs), rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(stack(b.us), stack(a.us), rtol=1e-9, atol=1e-9)
+    assert b.cost == pytest.approx(a.cost, rel=1e-10)
+
+
+def test_failed_pipelined_backward_pass_retries_like_serial():
+    """A node whose Quu is indefinite makes the (pipelined) backward pass fail midway: every node still gets
+    its derivatives and the retry with more regularization follows the one-thread solve exactly."""
+    rng = np.random.default_rng(0)
+    nx, nu = 4, 2
+    models = []
+    for t in range(12):
+        A = np.eye(nx) + 0.1 * rng.standard_normal((nx, nx))
+        B = 0.1 * rng.standard_normal((nx, nu))
+        R = -0.2 * np.eye(nu) if t == 7 else np.eye(nu)  # Quu = R + Bᵀ V' B indefinite unless regularized
+        models.append(locomo.ActionModelLQR(A, B, np.eye(nx), R, np.zeros((nx, nu)), np.zeros(nx), np.zeros(nx),
+                                            np.zeros(nu)))
+    terminal = locomo.ActionModelLQR(np.eye(nx), np.zeros((nx, 0)), np.eye(nx), np.zeros((0, 0)), np.zeros((nx, 0)),
+                                     np.zeros(nx), np.zeros(nx), np.zeros(0))
+    solvers = []
+    for threads in (1, 2):
+        problem = locomo.ShootingProblem(np.ones(nx), models, terminal)
+        problem.nthreads = threads
+        solvers.append(locomo.SolverFDDP(problem))
+        solvers[-1].solve(max_iter=3)
+    a, b = solvers
+    assert a.regularization > a.reg_min  # the indefinite node forced retries
+    assert (a.iter, a.regularization) == (b.iter, b.regularization)
+    np.testing.assert_allclose(stack(b.xs), stack(a.xs), rtol=1e-12, atol=1e-12)
+
+
 def test_logger_and_verbose(capfd):
     solver = locomo.SolverFDDP(unicycle_problem())
     logger = locomo.CallbackLogger()
