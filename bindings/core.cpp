@@ -132,13 +132,8 @@ void bind_core(nb::module_& m) {
     if (diff) r.calcDiff(d, x, u); else r.calc(d, x, u);
   }, "residual"_a, "data"_a, "x"_a, "u"_a, "diff"_a = false);
 
-  nb::class_<CostSumData>(m, "CostSumData")
-      .def_ro("cost", &CostSumData::cost)
-      .def_ro("Lx", &CostSumData::Lx)
-      .def_ro("Lu", &CostSumData::Lu)
-      .def_ro("Lxx", &CostSumData::Lxx)
-      .def_ro("Lxu", &CostSumData::Lxu)
-      .def_ro("Luu", &CostSumData::Luu);
+  nb::class_<CostSumData>(m, "CostSumData", "Per-term data of a cost sum; the derivatives of the sum are the node data's Lx, Lu, …")
+      .def_ro("cost", &CostSumData::cost);
   nb::class_<CostTerm>(m, "CostTerm")
       .def_ro("name", &CostTerm::name)
       .def_ro("residual", &CostTerm::residual)

@@ -231,7 +231,7 @@ std::vector<std::string> CostSum::names() const {
 double CostSum::term_cost(const CostSumData& data, const std::string& name) const { return data.terms.at(index(name)).cost; }
 
 std::shared_ptr<CostSumData> CostSum::createData(DataCollector* shared) const {
-  auto d = std::make_shared<CostSumData>(state_->ndx(), nu_);
+  auto d = std::make_shared<CostSumData>();
   for (const auto& t : terms_) {
     CostTermData td;
     td.residual = t.residual->createData(shared);
@@ -265,13 +265,20 @@ void CostSum::calc(CostSumData& d, const VecRef& x, const VecRef& u) const {
   }
 }
 
-void CostSum::calcDiff(CostSumData& d, const VecRef& x, const VecRef& u) const {
+void CostSum::calcDiff(CostSumData& d, const VecRef& x, const VecRef& u, CostDerivatives out) const {
   check_cost_data(terms_, d);
-  d.Lx.setZero();
-  d.Lu.setZero();
-  d.Lxx.setZero();
-  d.Lxu.setZero();
-  d.Luu.setZero();
+  check_size("cost derivative Lx", out.Lx.size(), state_->ndx());
+  check_size("cost derivative Lu", out.Lu.size(), nu_);
+  auto& Lx = out.Lx;
+  auto& Lu = out.Lu;
+  auto& Lxx = out.Lxx;
+  auto& Lxu = out.Lxu;
+  auto& Luu = out.Luu;
+  Lx.setZero();
+  Lu.setZero();
+  Lxx.setZero();
+  Lxu.setZero();
+  Luu.setZero();
   for (std::size_t i = 0; i < terms_.size(); ++i) {
     const CostTerm& t = terms_[i];
     if (!t.active) continue;
@@ -284,7 +291,7 @@ void CostSum::calcDiff(CostSumData& d, const VecRef& x, const VecRef& u) const {
     if (t.activation->diagonal_hessian() && ad.Ar.isZero(0.) && ad.Arr.diagonal().isZero(0.)) continue;
     const double w = t.weight;
     if (t.activation->diagonal_hessian() &&
-        t.residual->addDiagonalGaussNewton(rd, w, ad.Ar, ad.Arr, {d.Lx, d.Lu, d.Lxx, d.Lxu, d.Luu, td.ArrRx, td.ArrRu}))
+        t.residual->addDiagonalGaussNewton(rd, w, ad.Ar, ad.Arr, {Lx, Lu, Lxx, Lxu, Luu, td.ArrRx, td.ArrRu}))
       continue;
     const bool x_dep = t.residual->q_dependent() || t.residual->v_dependent();
     const bool u_dep = t.residual->u_dependent() && nu_ > 0;
@@ -296,13 +303,13 @@ void CostSum::calcDiff(CostSumData& d, const VecRef& x, const VecRef& u) const {
       if (u_dep) td.ArrRu.noalias() = ad.Arr * rd.Ru;
     }
     if (x_dep) {
-      d.Lx.noalias() += w * rd.Rx.transpose() * ad.Ar;
-      d.Lxx.noalias() += w * rd.Rx.transpose() * td.ArrRx;
+      Lx.noalias() += w * rd.Rx.transpose() * ad.Ar;
+      Lxx.noalias() += w * rd.Rx.transpose() * td.ArrRx;
     }
     if (u_dep) {
-      d.Lu.noalias() += w * rd.Ru.transpose() * ad.Ar;
-      d.Luu.noalias() += w * rd.Ru.transpose() * td.ArrRu;
-      if (x_dep) d.Lxu.noalias() += w * rd.Rx.transpose() * td.ArrRu;
+      Lu.noalias() += w * rd.Ru.transpose() * ad.Ar;
+      Luu.noalias() += w * rd.Ru.transpose() * td.ArrRu;
+      if (x_dep) Lxu.noalias() += w * rd.Rx.transpose() * td.ArrRu;
     }
   }
 }
@@ -399,12 +406,7 @@ void DifferentialActionModel::calcCosts(DifferentialActionData& d, const VecRef&
 }
 void DifferentialActionModel::calcCostsDiff(DifferentialActionData& d, const VecRef& x, const VecRef& u) const {
   if (!costs_) return;
-  costs_->calcDiff(*d.costs, x, u);
-  d.Lx = d.costs->Lx;
-  d.Lu = d.costs->Lu;
-  d.Lxx = d.costs->Lxx;
-  d.Lxu = d.costs->Lxu;
-  d.Luu = d.costs->Luu;
+  costs_->calcDiff(*d.costs, x, u, {d.Lx, d.Lu, d.Lxx, d.Lxu, d.Luu});
 }
 void DifferentialActionModel::calc(DifferentialActionData& d, const VecRef& x, const VecRef& u) const {
   calcDynamics(d, x, u);

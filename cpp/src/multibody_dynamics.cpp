@@ -848,9 +848,7 @@ void ActionModelImpulseFwdDynamics::calcDiff(ActionData& data, const VecRef& x) 
   auto& d = static_cast<ActionDataImpulseFwdDynamics&>(data);
   calcImpulseDiff(d, x);
   if (costs_) {
-    costs_->calcDiff(*d.costs, x, u_none_);
-    d.Lx = d.costs->Lx;
-    d.Lxx = d.costs->Lxx;
+    costs_->calcDiff(*d.costs, x, u_none_, {d.Lx, d.Lu, d.Lxx, d.Lxu, d.Luu});
   }
 }
 

@@ -25,13 +25,14 @@ struct CostTermData {
 };
 
 struct CostSumData {
-  CostSumData(int ndx, int nu)
-      : cost(0.), Lx(VectorXd::Zero(ndx)), Lu(VectorXd::Zero(nu)), Lxx(MatrixXd::Zero(ndx, ndx)),
-        Lxu(MatrixXd::Zero(ndx, nu)), Luu(MatrixXd::Zero(nu, nu)) {}
   std::vector<CostTermData> terms;  // same order as CostSum::terms()
-  double cost;
-  VectorXd Lx, Lu;
-  MatrixXd Lxx, Lxu, Luu;
+  double cost = 0.;
+};
+
+/// Where CostSum::calcDiff writes the derivatives of the sum (the node data's own arrays, no copy).
+struct CostDerivatives {
+  VecOut Lx, Lu;
+  MatOut Lxx, Lxu, Luu;
 };
 
 class CostSum {
@@ -50,9 +51,9 @@ class CostSum {
   std::vector<std::string> names() const;
 
   void calc(CostSumData& data, const VecRef& x, const VecRef& u) const;
-  void calcDiff(CostSumData& data, const VecRef& x, const VecRef& u) const;
+  /// Gauss–Newton derivatives into out (overwritten; Lx ndx, Lu nu, Lxx ndx × ndx, Lxu ndx × nu, Luu nu × nu).
+  void calcDiff(CostSumData& data, const VecRef& x, const VecRef& u, CostDerivatives out) const;
   void calc(CostSumData& data, const VecRef& x) const { calc(data, x, u_zero_); }
-  void calcDiff(CostSumData& data, const VecRef& x) const { calcDiff(data, x, u_zero_); }
   std::shared_ptr<CostSumData> createData(DataCollector* shared) const;
 
   const std::shared_ptr<State>& state() const { return state_; }
