@@ -1,9 +1,14 @@
 // Core models: states, activations, residuals, costs, actions, integrators, problem, toy models.
 #include <Eigen/Cholesky>
+#if defined(__linux__)
+#include <sys/mman.h>
+#include <unistd.h>
+#endif
 #include <algorithm>
 #include <random>
 
 #include "locomo/core/activation.hpp"
+#include "locomo/core/memory.hpp"
 #include "locomo/core/cost.hpp"
 #include "locomo/core/integrator.hpp"
 #include "locomo/core/models.hpp"
@@ -660,6 +665,26 @@ ShootingProblem::ShootingProblem(const VecRef& x0, std::vector<std::shared_ptr<A
     throw std::invalid_argument("terminal_model has a different state than the running models");
   for (const auto& m : running_) running_data_.push_back(m->createData());
   terminal_data_ = terminal_->createData();
+  const void* lowest = terminal_data_.get();
+  for (const auto& d : running_data_) lowest = std::min(lowest, static_cast<const void*>(d.get()));
+  advise_huge_pages(lowest);
+}
+
+void advise_huge_pages(const void* lowest) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  const char* env = std::getenv("LOCOMO_HUGE_PAGES");
+  if (env && std::string(env) == "0") return;
+  constexpr std::uintptr_t huge = std::uintptr_t(1) << 21;  // 2 MB, aligned ranges only
+  const std::uintptr_t begin = (reinterpret_cast<std::uintptr_t>(lowest) + huge - 1) & ~(huge - 1);
+  const std::uintptr_t end = reinterpret_cast<std::uintptr_t>(sbrk(0)) & ~(huge - 1);
+  if (!(begin < end) || end - begin > (std::uintptr_t(1) << 34)) return;  // not in the brk heap
+  void* start = reinterpret_cast<void*>(begin);
+  if (madvise(start, end - begin, MADV_HUGEPAGE) != 0) return;
+  constexpr int collapse = 25;  // MADV_COLLAPSE, missing from older headers
+  madvise(start, end - begin, collapse);
+#else
+  (void)lowest;
+#endif
 }
 
 void ShootingProblem::set_x0(const VecRef& x0) {

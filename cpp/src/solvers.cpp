@@ -3,6 +3,7 @@
 
 #include "locomo/core/integrator.hpp"
 #include "locomo/core/linalg.hpp"
+#include "locomo/core/memory.hpp"
 
 #include <Eigen/SparseCore>
 #include <Eigen/SparseLU>
@@ -240,6 +241,9 @@ SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions option
   riccati_.BtVBAu = MatrixXd::Zero(max_nv, max_nu);
   riccati_.BtVxp = VectorXd::Zero(max_nv);
   xnext_ = problem_->x0();
+  // the per-node buffers, from the first ones Solver allocated
+  advise_huge_pages(std::min(static_cast<const void*>(xs_.data()), static_cast<const void*>(xs_.front().data()),
+                             std::less<const void*>()));
 }
 
 void Solver::computeGaps() {
