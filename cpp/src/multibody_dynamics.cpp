@@ -61,7 +61,7 @@ void init_constraint_data(const Set& set, int ndx, int nu, std::vector<FrameCons
 bool factorize_kkt(const pinocchio::Model& model, pinocchio::Data& pin, ConstraintKKTData& k, double damping) {
   pinocchio::cholesky::decompose(model, pin);
   // one explicit inverse beats Pinocchio's per-column kernels (Uiv, computeMinv) at these sizes
-  invert_upper_triangular(pin.U, true, k.Minv_factor);
+  invert_unit_upper_triangular(pin.U, k.Minv_factor);
   k.Minv_factor = pin.Dinv.cwiseSqrt().asDiagonal() * k.Minv_factor;
   const int nc = k.nc;
   k.solved = true;
@@ -630,11 +630,11 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
       const auto Jc = k.Jc.topRows(nc);
       auto MinvJt = k.rhs.middleCols(ny, nc);
       MinvJt.noalias() = k.Minv * Jc.transpose();
-      // S⁻¹ = L⁻ᵀ L⁻¹ = X Xᵀ with S = L Lᵀ (calc's factor) and X = (Lᵀ)⁻¹
+      // S⁻¹ = L⁻ᵀ L⁻¹ = Xᵀ X with S = L Lᵀ (calc's factor) and X = L⁻¹
       auto X = k.schur_factor_inv.topLeftCorner(nc, nc);
-      invert_upper_triangular(k.schur.topLeftCorner(nc, nc).transpose(), false, X);
+      invert_lower_triangular(k.schur.topLeftCorner(nc, nc), X);
       auto Sinv = k.Sinv.topLeftCorner(nc, nc);
-      Sinv.noalias() = X * X.transpose();
+      Sinv.noalias() = X.transpose() * X;
       auto SinvJc = k.SinvJc.topRows(nc);
       SinvJc.noalias() = Sinv * Jc;
       auto dl = k.dlambda.topLeftCorner(nc, ny);

@@ -232,7 +232,7 @@ SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions option
   riccati_.FuTVxx = MatrixXd::Zero(max_nu, max_ndx);
   riccati_.Qux = MatrixXd::Zero(max_nu, max_ndx);
   riccati_.Quu = MatrixXd::Zero(max_nu, max_nu);
-  riccati_.LtInv = MatrixXd::Zero(max_nu, max_nu);
+  riccati_.Linv = MatrixXd::Zero(max_nu, max_nu);
   riccati_.QuuInv = MatrixXd::Zero(max_nu, max_nu);
   const int max_nv = (max_ndx + 1) / 2;
   riccati_.VB = MatrixXd::Zero(max_ndx, max_nv);
@@ -352,6 +352,29 @@ void SolverDDP::denseQFunction(std::size_t t, const ActionData& d, bool two_thre
   }
 }
 
+/// Products with the k × k tangent block D of a floating base (k = 6: fixed-size coefficient kernels,
+/// which beat a general matrix product's set-up at this size; any k otherwise).
+///   add_Dt_times: out += s Dᵀ X (k rows),   times_D: out = s X D (k columns).
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+template <class DBlock, class In, class Out>
+static void add_Dt_times(const DBlock& D, double s, const In& X, Out&& out) {
+  if (D.rows() == 6) {
+    const Matrix6d Dt = s * D.transpose();
+    out.noalias() += Dt.lazyProduct(X);
+  } else {
+    out.noalias() += s * D.transpose() * X;
+  }
+}
+template <class In, class DBlock, class Out>
+static void times_D(const In& X, const DBlock& D, double s, Out&& out) {
+  if (D.rows() == 6) {
+    const Matrix6d sD = s * D;
+    out.noalias() = X.lazyProduct(sD);
+  } else {
+    out.noalias() = s * X * D;
+  }
+}
+
 /// out = Bᵀ X for an Euler node, B = [dt² Jdx_q; dt I] with Jdx_q = blockdiag(Ddx, I) (see
 /// eulerQFunction): dt² times the q rows of X (through Ddx), plus dt times its v rows. X has 2n rows,
 /// out n (matrices or vectors).
@@ -359,9 +382,9 @@ template <class DdxBlock, class In, class Out>
 static void multiply_Bt(const DdxBlock& Ddx, double dt, const In& X, Out&& out) {
   const int k = int(Ddx.rows()), n = int(out.rows()), m = n - k;
   const double dt2 = dt * dt;
-  out.topRows(k).noalias() = dt2 * Ddx.transpose() * X.topRows(k);
-  out.bottomRows(m) = dt2 * X.middleRows(k, m);
-  out += dt * X.bottomRows(n);
+  out = dt * X.bottomRows(n);
+  add_Dt_times(Ddx, dt2, X.topRows(k), out.topRows(k));
+  out.bottomRows(m) += dt2 * X.middleRows(k, m);
 }
 
 // Symplectic Euler on x = (q, v) (IntegratedActionModelEuler): with A = ∂a/∂x, Au = ∂a/∂u (the
@@ -387,31 +410,35 @@ void SolverDDP::eulerQFunction(std::size_t t, const ActionData& data, double dt,
   auto Qux = riccati_.Qux.topLeftCorner(nu, N);
   auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
   // V B = dt² V[:, q] Jdx_q + dt V[:, v]
-  VB.leftCols(k).noalias() = dt2 * V.leftCols(k) * Ddx;
+  times_D(V.leftCols(k), Ddx, dt2, VB.leftCols(k));
   VB.rightCols(m) = dt2 * V.middleCols(k, m);
   VB += dt * V.rightCols(n);
-  // W and Bᵀ W, column halves q | v on two threads (each column of Bᵀ W needs that column of W only)
-  run_both(
-      two_threads,
-      [&] {
-        auto Wq = W.leftCols(n);  // V[:, q] Jx_q + (V B) A[:, q]
-        Wq.leftCols(k).noalias() = V.leftCols(k) * Dx;
-        Wq.rightCols(m) = V.middleCols(k, m);
-        Wq.noalias() += VB * A.leftCols(n);
-        multiply_Bt(Ddx, dt, Wq, BtW.leftCols(n));
-      },
-      [&] {
-        auto Wv = W.rightCols(n);  // V B / dt + (V B) A[:, v]
-        Wv = VB / dt;
-        Wv.noalias() += VB * A.rightCols(n);
-        multiply_Bt(Ddx, dt, Wv, BtW.rightCols(n));
-      });
+  // W = [V[:, q] Jx_q, V B / dt] + (V B) A and Bᵀ W; on two threads by column halves q | v (each column
+  // of Bᵀ W needs that column of W only), else in one product
+  times_D(V.leftCols(k), Dx, 1., W.leftCols(k));
+  W.middleCols(k, m) = V.middleCols(k, m);
+  W.rightCols(n) = VB / dt;
+  if (two_threads) {
+    run_both(
+        true,
+        [&] {
+          W.leftCols(n).noalias() += VB * A.leftCols(n);
+          multiply_Bt(Ddx, dt, W.leftCols(n), BtW.leftCols(n));
+        },
+        [&] {
+          W.rightCols(n).noalias() += VB * A.rightCols(n);
+          multiply_Bt(Ddx, dt, W.rightCols(n), BtW.rightCols(n));
+        });
+  } else {
+    W.noalias() += VB * A;
+    multiply_Bt(Ddx, dt, W, BtW);
+  }
   run_both(
       two_threads && nu > 0,
       [&] {
         // Qxx = ℓxx + Eᵀ W + Aᵀ (Bᵀ W): Eᵀ W = [Jx_qᵀ W[q, :]; Bᵀ W / dt]
         Vxx_[t] = d.Lxx;
-        Vxx_[t].topRows(k).noalias() += Dx.transpose() * W.topRows(k);
+        add_Dt_times(Dx, 1., W.topRows(k), Vxx_[t].topRows(k));
         Vxx_[t].middleRows(k, m) += W.middleRows(k, m);
         Vxx_[t].bottomRows(n) += BtW / dt;
         add_symmetric_product(Vxx_[t], A.transpose(), BtW);
@@ -432,7 +459,7 @@ void SolverDDP::eulerQFunction(std::size_t t, const ActionData& data, double dt,
   auto BtVxp = riccati_.BtVxp.head(n);
   multiply_Bt(Ddx, dt, Vxp, BtVxp);
   Qx_[t] = d.Lx;
-  Qx_[t].head(k).noalias() += Dx.transpose() * Vxp.head(k);
+  add_Dt_times(Dx, 1., Vxp.head(k), Qx_[t].head(k));
   Qx_[t].segment(k, m) += Vxp.segment(k, m);
   Qx_[t].tail(n) += BtVxp / dt;
   Qx_[t].noalias() += A.transpose() * BtVxp;
@@ -551,12 +578,12 @@ bool SolverDDP::riccatiStep(long t, bool allow_two_threads) {
         Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Quu);  // in place: L in the lower triangle
         if (llt.info() != Eigen::Success) return false;
         // k = −Quu⁻¹ Qu, K = −Quu⁻¹ Qux;  Vx = Qx + Quxᵀ k, Vxx = Qxx + Quxᵀ K.
-        // Quu⁻¹ = X Xᵀ with X = (Lᵀ)⁻¹: one small inverse and plain products cost less than the
+        // Quu⁻¹ = Xᵀ X with X = L⁻¹: one small inverse and plain products cost less than the
         // triangular solves with ndx + 1 right-hand sides.
-        auto X = riccati_.LtInv.topLeftCorner(nu, nu);
-        invert_upper_triangular(Quu.transpose(), false, X);
+        auto X = riccati_.Linv.topLeftCorner(nu, nu);
+        invert_lower_triangular(Quu, X);
         auto QuuInv = riccati_.QuuInv.topLeftCorner(nu, nu);
-        QuuInv.noalias() = X * X.transpose();
+        QuuInv.noalias() = X.transpose() * X;
         k_[t].noalias() = -QuuInv * Qu_[t];
         K_[t].noalias() = -QuuInv * Qux;
         stop_ += Qu_[t].squaredNorm();

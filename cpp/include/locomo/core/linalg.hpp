@@ -5,20 +5,34 @@
 
 namespace locomo {
 
-/// X = U⁻¹ for an upper-triangular U (unit diagonal if `unit`; only the upper triangle is read), by
-/// back-substitution on the columns of the identity. Skips the zero entries of each column, so it keeps
-/// the sparsity of a kinematic tree's mass-matrix factor (column j of U⁻¹ is nonzero only at the
+/// X = U⁻¹ for a unit upper-triangular U (only the strict upper triangle is read), by back-substitution
+/// on the columns of the identity, reading U by columns. Skips the zero entries of each column, so it
+/// keeps the sparsity of a kinematic tree's mass-matrix factor (column j of U⁻¹ is nonzero only at the
 /// ancestors of j).
 template <class In, class Out>
-void invert_upper_triangular(const In& U, bool unit, Out&& X) {
+void invert_unit_upper_triangular(const In& U, Out&& X) {
   const Eigen::Index n = U.rows();
   X.setZero();
   for (Eigen::Index j = 0; j < n; ++j) {
     auto x = X.col(j);
     x[j] = 1.;
-    for (Eigen::Index k = j; k >= 0; --k) {
-      if (!unit) x[k] /= U(k, k);
+    for (Eigen::Index k = j; k > 0; --k)
       if (x[k] != 0.) x.head(k).noalias() -= x[k] * U.col(k).head(k);
+  }
+}
+
+/// X = L⁻¹ for a lower-triangular L (only the lower triangle is read), by forward substitution on the
+/// columns of the identity, reading L by columns. With a Cholesky factor A = L Lᵀ: A⁻¹ = Xᵀ X.
+template <class In, class Out>
+void invert_lower_triangular(const In& L, Out&& X) {
+  const Eigen::Index n = L.rows();
+  X.setZero();
+  for (Eigen::Index j = 0; j < n; ++j) {
+    auto x = X.col(j);
+    x[j] = 1.;
+    for (Eigen::Index k = j; k < n; ++k) {
+      x[k] /= L(k, k);
+      if (x[k] != 0.) x.tail(n - k - 1).noalias() -= x[k] * L.col(k).tail(n - k - 1);
     }
   }
 }

@@ -196,7 +196,7 @@ class SolverDDP : public Solver {
   std::vector<MatrixXd> Vxx_;
   struct RiccatiWorkspace {  // Q-function blocks of the node being processed (largest node size)
     MatrixXd FxTVxx, FuTVxx, Qux, Quu;
-    MatrixXd LtInv, QuuInv;          // (Lᵀ)⁻¹ with Quu = L Lᵀ, and Quu⁻¹
+    MatrixXd Linv, QuuInv;           // L⁻¹ with Quu = L Lᵀ, and Quu⁻¹
     MatrixXd VB, BtW, BtVB, BtVBAu;  // Euler nodes of (q, v) states, see eulerQFunction
     VectorXd BtVxp;
   } riccati_;

@@ -59,7 +59,7 @@ struct ConstraintKKTData {
   MatrixXd rhs;                // nv × ncols: M⁻¹ times the derivative right-hand sides (last nc_total: M⁻¹Jcᵀ)
   MatrixXd Minv;               // nv × nv: M⁻¹, for the many right-hand sides of the derivatives
   MatrixXd Sinv;               // S⁻¹ = (Jc M⁻¹ Jcᵀ + ρ I)⁻¹
-  MatrixXd schur_factor_inv;   // (Lᵀ)⁻¹ with S = L Lᵀ, so S⁻¹ = (Lᵀ)⁻¹ (Lᵀ)⁻ᵀ
+  MatrixXd schur_factor_inv;   // L⁻¹ with S = L Lᵀ, so S⁻¹ = L⁻ᵀ L⁻¹
   MatrixXd SinvJc;             // S⁻¹ Jc
   MatrixXd dlambda;            // nc_total × ncols
   std::vector<pinocchio::Force> fext;  // per joint (LOCAL)
