@@ -665,19 +665,26 @@ ShootingProblem::ShootingProblem(const VecRef& x0, std::vector<std::shared_ptr<A
     throw std::invalid_argument("terminal_model has a different state than the running models");
   for (const auto& m : running_) running_data_.push_back(m->createData());
   terminal_data_ = terminal_->createData();
-  const void* lowest = terminal_data_.get();
-  for (const auto& d : running_data_) lowest = std::min(lowest, static_cast<const void*>(d.get()));
-  advise_huge_pages(lowest);
+  std::vector<const void*> buffers{terminal_data_.get()};
+  for (const auto& d : running_data_) buffers.push_back(d.get());
+  advise_huge_pages(buffers);
 }
 
-void advise_huge_pages(const void* lowest) {
+void advise_huge_pages(const std::vector<const void*>& node_buffers) {
 #if defined(__linux__) && defined(MADV_HUGEPAGE)
   const char* env = std::getenv("LOCOMO_HUGE_PAGES");
-  if (env && std::string(env) == "0") return;
+  if ((env && std::string(env) == "0") || node_buffers.empty()) return;
+  std::uintptr_t low = UINTPTR_MAX, high = 0;
+  for (const void* p : node_buffers) {
+    low = std::min(low, reinterpret_cast<std::uintptr_t>(p));
+    high = std::max(high, reinterpret_cast<std::uintptr_t>(p));
+  }
+  high += (high - low) / node_buffers.size() + (std::uintptr_t(1) << 20);  // the last node's buffers
   constexpr std::uintptr_t huge = std::uintptr_t(1) << 21;  // 2 MB, aligned ranges only
-  const std::uintptr_t begin = (reinterpret_cast<std::uintptr_t>(lowest) + huge - 1) & ~(huge - 1);
-  const std::uintptr_t end = reinterpret_cast<std::uintptr_t>(sbrk(0)) & ~(huge - 1);
-  if (!(begin < end) || end - begin > (std::uintptr_t(1) << 34)) return;  // not in the brk heap
+  const std::uintptr_t brk = reinterpret_cast<std::uintptr_t>(sbrk(0));
+  const std::uintptr_t begin = (low + huge - 1) & ~(huge - 1);
+  const std::uintptr_t end = std::min(high, brk) & ~(huge - 1);
+  if (!(begin < end) || brk < low) return;  // too small, or not in the brk heap
   void* start = reinterpret_cast<void*>(begin);
   if (madvise(start, end - begin, MADV_HUGEPAGE) != 0) return;
   constexpr int collapse = 25;  // MADV_COLLAPSE, missing from older headers

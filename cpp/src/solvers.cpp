@@ -241,9 +241,9 @@ SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions option
   riccati_.BtVBAu = MatrixXd::Zero(max_nv, max_nu);
   riccati_.BtVxp = VectorXd::Zero(max_nv);
   xnext_ = problem_->x0();
-  // the per-node buffers, from the first ones Solver allocated
-  advise_huge_pages(std::min(static_cast<const void*>(xs_.data()), static_cast<const void*>(xs_.front().data()),
-                             std::less<const void*>()));
+  std::vector<const void*> buffers;  // per node, the first and the largest
+  for (std::size_t t = 0; t <= T; ++t) buffers.insert(buffers.end(), {xs_[t].data(), Vxx_[t].data()});
+  advise_huge_pages(buffers);
 }
 
 void Solver::computeGaps() {
