@@ -8,9 +8,9 @@
 #include <random>
 
 #include "locomo/core/activation.hpp"
-#include "locomo/core/memory.hpp"
 #include "locomo/core/cost.hpp"
 #include "locomo/core/integrator.hpp"
+#include "locomo/core/memory.hpp"
 #include "locomo/core/models.hpp"
 #include "locomo/core/problem.hpp"
 
@@ -690,7 +690,7 @@ void advise_huge_pages(const std::vector<const void*>& node_buffers) {
   constexpr int collapse = 25;  // MADV_COLLAPSE, missing from older headers
   madvise(start, end - begin, collapse);
 #else
-  (void)lowest;
+  (void)node_buffers;
 #endif
 }
 

@@ -530,71 +530,69 @@ bool SolverDDP::pipelinedBackwardPass() {
 bool SolverDDP::riccatiStep(long t, bool allow_two_threads) {
   const auto& models = problem_->running_models();
   const ActionData& d = *problem_->running_datas()[std::size_t(t)];
-  {
-    const int nu = models[std::size_t(t)]->nu(), ndx = int(d.Fx.cols());
-    // V'x at the end of the gap: Vx' + Vxx' f̄' (gaps are zero when feasible)
-    Vxp_[t + 1] = Vx_[t + 1];
-    if (!is_feasible_) Vxp_[t + 1].noalias() += Vxx_[t + 1] * fs_[t + 1];
-    auto Qux = riccati_.Qux.topLeftCorner(nu, ndx);
-    auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
-    // Qxx (lower triangle, in place in Vxx_[t]), Qux, Quu in a workspace shared by all nodes (it stays in
-    // cache); on two threads for large nodes (humanoids)
-    const bool two_threads = allow_two_threads && ndx >= 48;
-    const double euler_dt = euler_dt_[std::size_t(t)];
-    if (use_structure && euler_dt > 0.)
-      eulerQFunction(std::size_t(t), d, euler_dt, models[std::size_t(t)]->state()->dense_jacobian_block(),
-                     two_threads);
-    else
-      denseQFunction(std::size_t(t), d, two_threads);
-    Vx_[t] = Qx_[t];
-    if (nu > 0) {
-      Quu.diagonal().array() += reg_;
-      const auto& m = *models[std::size_t(t)];
-      if (options_.box && m.has_control_bounds()) {
-        // k = argmin ½ kᵀQuu k + Quᵀk  s.t.  lb − u ≤ k ≤ ub − u  (projected Newton), K = 0 on clamped rows
-        k_[t].setZero();
-        du_lb_[t] = m.u_lb() - us_[t];
-        du_ub_[t] = m.u_ub() - us_[t];
-        BoxQP& qp = qp_[std::size_t(t)];
-        if (!qp.solve(Quu, Qu_[t], du_lb_[t], du_ub_[t], k_[t])) return false;
-        qp.feedback(Qux, K_[t]);
-        // stop: projected gradient at the current controls (bounds that Qu pushes against drop out)
-        for (int i = 0; i < nu; ++i) {
-          const bool pushed = (du_lb_[t][i] >= 0. && Qu_[t][i] > 0.) || (du_ub_[t][i] <= 0. && Qu_[t][i] < 0.);
-          if (!pushed) stop_ += Qu_[t][i] * Qu_[t][i];
-        }
-        // general value update for any (K, k): Vx = Qx + Kᵀ Quu k + Kᵀ Qu + Quxᵀ k,
-        // Vxx = Qxx + Kᵀ (Quu K + Qux) + Quxᵀ K
-        du_[t].noalias() = Quu * k_[t];
-        du_[t] += Qu_[t];
-        Vx_[t].noalias() += K_[t].transpose() * du_[t];
-        Vx_[t].noalias() += Qux.transpose() * k_[t];
-        auto QuuK_Qux = riccati_.FuTVxx.topLeftCorner(nu, ndx);  // FuᵀVxx' is no longer needed
-        QuuK_Qux.noalias() = Quu * K_[t];
-        QuuK_Qux += Qux;
-        add_symmetric_product(Vxx_[t], K_[t].transpose(), QuuK_Qux);
-        add_symmetric_product(Vxx_[t], Qux.transpose(), K_[t]);
-      } else {
-        Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Quu);  // in place: L in the lower triangle
-        if (llt.info() != Eigen::Success) return false;
-        // k = −Quu⁻¹ Qu, K = −Quu⁻¹ Qux;  Vx = Qx + Quxᵀ k, Vxx = Qxx + Quxᵀ K.
-        // Quu⁻¹ = Xᵀ X with X = L⁻¹: one small inverse and plain products cost less than the
-        // triangular solves with ndx + 1 right-hand sides.
-        auto X = riccati_.Linv.topLeftCorner(nu, nu);
-        invert_lower_triangular(Quu, X);
-        auto QuuInv = riccati_.QuuInv.topLeftCorner(nu, nu);
-        QuuInv.noalias() = X.transpose() * X;
-        k_[t].noalias() = -QuuInv * Qu_[t];
-        K_[t].noalias() = -QuuInv * Qux;
-        stop_ += Qu_[t].squaredNorm();
-        Vx_[t].noalias() += Qux.transpose() * k_[t];
-        add_symmetric_product(Vxx_[t], Qux.transpose(), K_[t]);
+  const int nu = models[std::size_t(t)]->nu(), ndx = int(d.Fx.cols());
+  // V'x at the end of the gap: Vx' + Vxx' f̄' (gaps are zero when feasible)
+  Vxp_[t + 1] = Vx_[t + 1];
+  if (!is_feasible_) Vxp_[t + 1].noalias() += Vxx_[t + 1] * fs_[t + 1];
+  auto Qux = riccati_.Qux.topLeftCorner(nu, ndx);
+  auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
+  // Qxx (lower triangle, in place in Vxx_[t]), Qux, Quu in a workspace shared by all nodes (it stays in
+  // cache); on two threads for large nodes (humanoids)
+  const bool two_threads = allow_two_threads && ndx >= 48;
+  const double euler_dt = euler_dt_[std::size_t(t)];
+  if (use_structure && euler_dt > 0.)
+    eulerQFunction(std::size_t(t), d, euler_dt, models[std::size_t(t)]->state()->dense_jacobian_block(),
+                   two_threads);
+  else
+    denseQFunction(std::size_t(t), d, two_threads);
+  Vx_[t] = Qx_[t];
+  if (nu > 0) {
+    Quu.diagonal().array() += reg_;
+    const auto& m = *models[std::size_t(t)];
+    if (options_.box && m.has_control_bounds()) {
+      // k = argmin ½ kᵀQuu k + Quᵀk  s.t.  lb − u ≤ k ≤ ub − u  (projected Newton), K = 0 on clamped rows
+      k_[t].setZero();
+      du_lb_[t] = m.u_lb() - us_[t];
+      du_ub_[t] = m.u_ub() - us_[t];
+      BoxQP& qp = qp_[std::size_t(t)];
+      if (!qp.solve(Quu, Qu_[t], du_lb_[t], du_ub_[t], k_[t])) return false;
+      qp.feedback(Qux, K_[t]);
+      // stop: projected gradient at the current controls (bounds that Qu pushes against drop out)
+      for (int i = 0; i < nu; ++i) {
+        const bool pushed = (du_lb_[t][i] >= 0. && Qu_[t][i] > 0.) || (du_ub_[t][i] <= 0. && Qu_[t][i] < 0.);
+        if (!pushed) stop_ += Qu_[t][i] * Qu_[t][i];
       }
+      // general value update for any (K, k): Vx = Qx + Kᵀ Quu k + Kᵀ Qu + Quxᵀ k,
+      // Vxx = Qxx + Kᵀ (Quu K + Qux) + Quxᵀ K
+      du_[t].noalias() = Quu * k_[t];
+      du_[t] += Qu_[t];
+      Vx_[t].noalias() += K_[t].transpose() * du_[t];
+      Vx_[t].noalias() += Qux.transpose() * k_[t];
+      auto QuuK_Qux = riccati_.FuTVxx.topLeftCorner(nu, ndx);  // FuᵀVxx' is no longer needed
+      QuuK_Qux.noalias() = Quu * K_[t];
+      QuuK_Qux += Qux;
+      add_symmetric_product(Vxx_[t], K_[t].transpose(), QuuK_Qux);
+      add_symmetric_product(Vxx_[t], Qux.transpose(), K_[t]);
+    } else {
+      Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Quu);  // in place: L in the lower triangle
+      if (llt.info() != Eigen::Success) return false;
+      // k = −Quu⁻¹ Qu, K = −Quu⁻¹ Qux;  Vx = Qx + Quxᵀ k, Vxx = Qxx + Quxᵀ K.
+      // Quu⁻¹ = Xᵀ X with X = L⁻¹: one small inverse and plain products cost less than the
+      // triangular solves with ndx + 1 right-hand sides.
+      auto X = riccati_.Linv.topLeftCorner(nu, nu);
+      invert_lower_triangular(Quu, X);
+      auto QuuInv = riccati_.QuuInv.topLeftCorner(nu, nu);
+      QuuInv.noalias() = X.transpose() * X;
+      k_[t].noalias() = -QuuInv * Qu_[t];
+      K_[t].noalias() = -QuuInv * Qux;
+      stop_ += Qu_[t].squaredNorm();
+      Vx_[t].noalias() += Qux.transpose() * k_[t];
+      add_symmetric_product(Vxx_[t], Qux.transpose(), K_[t]);
     }
-    mirror_lower(Vxx_[t]);
-    Vxx_[t].diagonal().array() += reg_;
-    return Vx_[t].allFinite() && Vxx_[t].allFinite();
   }
+  mirror_lower(Vxx_[t]);
+  Vxx_[t].diagonal().array() += reg_;
+  return Vx_[t].allFinite() && Vxx_[t].allFinite();
 }
 
 void SolverDDP::expectedImprovement() {
