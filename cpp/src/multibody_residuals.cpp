@@ -437,6 +437,33 @@ void ResidualContactLinear::calc(ResidualData& data, const VecRef&, const VecRef
   d.r -= b_;
 }
 
+namespace {
+/// out = A F[:K, :] for a compile-time inner size K (3 or 6 force entries), as plain loops the compiler
+/// unrolls over K: at these sizes (a cone's 4–17 rows) a matrix product's set-up costs more than the work.
+template <int K>
+void times_force_rows(const MatrixXd& A, const MatrixXd& F, MatrixXd& out) {
+  const Eigen::Index rows = A.rows(), lda = A.outerStride(), ldf = F.outerStride(), ldo = out.outerStride();
+  for (Eigen::Index j = 0; j < F.cols(); ++j) {
+    const double* f = F.data() + j * ldf;
+    double* o = out.data() + j * ldo;
+    for (Eigen::Index i = 0; i < rows; ++i) {
+      const double* a = A.data() + i;
+      double sum = a[0] * f[0];
+      for (int k = 1; k < K; ++k) sum += a[k * lda] * f[k];
+      o[i] = sum;
+    }
+  }
+}
+void times_force_rows(const MatrixXd& A, const MatrixXd& F, MatrixXd& out) {
+  if (A.cols() == 3)
+    times_force_rows<3>(A, F, out);
+  else if (A.cols() == 6)
+    times_force_rows<6>(A, F, out);
+  else
+    out.noalias() = A * F.topRows(A.cols());
+}
+}  // namespace
+
 void ResidualContactLinear::calcDiff(ResidualData& data, const VecRef&, const VecRef&) const {
   auto& d = static_cast<ContactData&>(data);
   const ContactForceData& c = (*d.mb->contacts)[d.index];
@@ -445,9 +472,8 @@ void ResidualContactLinear::calcDiff(ResidualData& data, const VecRef&, const Ve
     d.Ru.setZero();
     return;
   }
-  const auto k = A_.cols();
-  d.Rx.noalias() = A_ * c.dforce_dx.topRows(k);
-  d.Ru.noalias() = A_ * c.dforce_du.topRows(k);
+  times_force_rows(A_, c.dforce_dx, d.Rx);
+  times_force_rows(A_, c.dforce_du, d.Ru);
 }
 
 bool ResidualContactLinear::addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar,
