@@ -1,4 +1,6 @@
-// Small dense kernels that beat Eigen's blocked routines at the sizes of one node (n ≲ 40).
+// Small dense kernels that beat Eigen's blocked routines at the sizes of one node (n ≲ 40). Plain loops
+// over column-major storage: at these sizes the set-up of an Eigen expression per column costs more than
+// the arithmetic, and the compiler vectorizes the inner loops.
 #pragma once
 
 #include <Eigen/Core>
@@ -11,13 +13,19 @@ namespace locomo {
 /// ancestors of j).
 template <class In, class Out>
 void invert_unit_upper_triangular(const In& U, Out&& X) {
-  const Eigen::Index n = U.rows();
+  static_assert(!In::IsRowMajor && !std::decay_t<Out>::IsRowMajor, "column-major storage");
+  const Eigen::Index n = U.rows(), ldu = U.outerStride();
   X.setZero();
+  const double* u = U.data();
   for (Eigen::Index j = 0; j < n; ++j) {
-    auto x = X.col(j);
+    double* x = X.data() + j * X.outerStride();
     x[j] = 1.;
-    for (Eigen::Index k = j; k > 0; --k)
-      if (x[k] != 0.) x.head(k).noalias() -= x[k] * U.col(k).head(k);
+    for (Eigen::Index k = j; k > 0; --k) {
+      const double xk = x[k];
+      if (xk == 0.) continue;
+      const double* uk = u + k * ldu;
+      for (Eigen::Index i = 0; i < k; ++i) x[i] -= xk * uk[i];
+    }
   }
 }
 
@@ -25,14 +33,18 @@ void invert_unit_upper_triangular(const In& U, Out&& X) {
 /// columns of the identity, reading L by columns. With a Cholesky factor A = L Lᵀ: A⁻¹ = Xᵀ X.
 template <class In, class Out>
 void invert_lower_triangular(const In& L, Out&& X) {
-  const Eigen::Index n = L.rows();
+  static_assert(!In::IsRowMajor && !std::decay_t<Out>::IsRowMajor, "column-major storage");
+  const Eigen::Index n = L.rows(), ldl = L.outerStride();
   X.setZero();
+  const double* l = L.data();
   for (Eigen::Index j = 0; j < n; ++j) {
-    auto x = X.col(j);
+    double* x = X.data() + j * X.outerStride();
     x[j] = 1.;
     for (Eigen::Index k = j; k < n; ++k) {
-      x[k] /= L(k, k);
-      if (x[k] != 0.) x.tail(n - k - 1).noalias() -= x[k] * L.col(k).tail(n - k - 1);
+      const double* lk = l + k * ldl;
+      const double xk = x[k] /= lk[k];
+      if (xk == 0.) continue;
+      for (Eigen::Index i = k + 1; i < n; ++i) x[i] -= xk * lk[i];
     }
   }
 }
