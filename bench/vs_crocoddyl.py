@@ -6,7 +6,7 @@ Each problem is built in both libraries with the same parameters (Crocoddyl's si
 iterations, final costs and their relative difference, solve time and ms/iteration of each, and the
 ratio locomo/Crocoddyl, at 1 and 2 threads; best of several repeats, the two libraries alternating.
 
-Usage: python bench/vs_crocoddyl.py [--repeats N] [--problems a,b,...] [--threads 1,2]
+Usage: python bench/vs_crocoddyl.py [--repeats N (10)] [--problems a,b,...] [--threads 1,2]
 Needs crocoddyl==3.2.1 beside pin==4.0.0 (installed on demand).
 """
 import argparse
@@ -105,7 +105,7 @@ def compare(crocoddyl, name, threads, repeats, max_iter=100):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--problems", default=",".join(legged.SCENARIOS))
     ap.add_argument("--threads", default="1,2")
     args = ap.parse_args()
