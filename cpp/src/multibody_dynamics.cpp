@@ -630,11 +630,8 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
       const auto Jc = k.Jc.topRows(nc);
       auto MinvJt = k.rhs.middleCols(ny, nc);
       MinvJt.noalias() = k.Minv * Jc.transpose();
-      // S⁻¹ = L⁻ᵀ L⁻¹ = Xᵀ X with S = L Lᵀ (calc's factor) and X = L⁻¹
-      auto X = k.schur_factor_inv.topLeftCorner(nc, nc);
-      invert_lower_triangular(k.schur.topLeftCorner(nc, nc), X);
-      auto Sinv = k.Sinv.topLeftCorner(nc, nc);
-      Sinv.noalias() = X.transpose() * X;
+      auto Sinv = k.Sinv.topLeftCorner(nc, nc);  // from calc's factor S = L Lᵀ
+      inverse_from_cholesky(k.schur.topLeftCorner(nc, nc), k.schur_factor_inv.topLeftCorner(nc, nc), Sinv);
       auto SinvJc = k.SinvJc.topRows(nc);
       SinvJc.noalias() = Sinv * Jc;
       auto dl = k.dlambda.topLeftCorner(nc, ny);

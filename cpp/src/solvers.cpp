@@ -577,12 +577,10 @@ bool SolverDDP::riccatiStep(long t, bool allow_two_threads) {
       Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Quu);  // in place: L in the lower triangle
       if (llt.info() != Eigen::Success) return false;
       // k = −Quu⁻¹ Qu, K = −Quu⁻¹ Qux;  Vx = Qx + Quxᵀ k, Vxx = Qxx + Quxᵀ K.
-      // Quu⁻¹ = Xᵀ X with X = L⁻¹: one small inverse and plain products cost less than the
-      // triangular solves with ndx + 1 right-hand sides.
-      auto X = riccati_.Linv.topLeftCorner(nu, nu);
-      invert_lower_triangular(Quu, X);
+      // Quu⁻¹ = L⁻ᵀ L⁻¹: one small inverse and plain products cost less than the triangular solves with
+      // ndx + 1 right-hand sides.
       auto QuuInv = riccati_.QuuInv.topLeftCorner(nu, nu);
-      QuuInv.noalias() = X.transpose() * X;
+      inverse_from_cholesky(Quu, riccati_.Linv.topLeftCorner(nu, nu), QuuInv);
       k_[t].noalias() = -QuuInv * Qu_[t];
       K_[t].noalias() = -QuuInv * Qux;
       stop_ += Qu_[t].squaredNorm();

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <type_traits>
 
 namespace locomo {
 
@@ -47,6 +48,14 @@ void invert_lower_triangular(const In& L, Out&& X) {
       for (Eigen::Index i = k + 1; i < n; ++i) x[i] -= xk * lk[i];
     }
   }
+}
+
+/// A⁻¹ = L⁻ᵀ L⁻¹ = Xᵀ X for a symmetric positive-definite A from its lower Cholesky factor L (A = L Lᵀ);
+/// X (same size) receives L⁻¹.
+template <class In, class Scratch, class Out>
+void inverse_from_cholesky(const In& L, Scratch&& X, Out&& inverse) {
+  invert_lower_triangular(L, X);
+  inverse.noalias() = X.transpose() * X;
 }
 
 }  // namespace locomo

@@ -54,12 +54,6 @@ class FrameConstraintModel {
   /// World-aligned only: adds −Jᵀ ∂f_local/∂q (f_local = oRfᵀ λ) to ∂RNEA/∂q in pin.dtau_dq; uses d.fJf
   /// from calc.
   void addForceDerivative(FrameConstraintData& d, pinocchio::Data& pin, const VecRef& force) const;
-  /// Contiguous ranges of velocity indices of the joints that move the frame (from the root to its
-  /// joint): the only nonzero columns of its Jacobian.
-  struct ColumnRange {
-    int start, size;
-  };
-  const std::vector<ColumnRange>& support_columns() const { return support_columns_; }
 
  protected:
   FrameConstraintModel(std::shared_ptr<StateMultibody> state, const std::string& frame, int dimension, int nu,
@@ -76,6 +70,11 @@ class FrameConstraintModel {
   std::string frame_name_;
   int nu_;
   pinocchio::ReferenceFrame reference_frame_;
+  /// Contiguous ranges of velocity indices of the joints that move the frame (from the root to its
+  /// joint): the only nonzero columns of its Jacobian.
+  struct ColumnRange {
+    int start, size;
+  };
   std::vector<ColumnRange> support_columns_;
 };
 
