@@ -577,8 +577,9 @@ def test_state_and_control_costs_gauss_newton(name):
 
 @pytest.mark.parametrize("name", ROBOTS)
 def test_contact_costs_gauss_newton(name):
-    """The contact residuals' Gauss–Newton terms, added through ∂λᵀ (Aᵀ Arr A) ∂λ, equal the dense
-    Σ Rxᵀ Arr Rx, Rxᵀ Arr Ru, Ruᵀ Arr Ru (quadratic and barrier activations, some rows active)."""
+    """The contact residuals' Gauss–Newton terms, added through the cost sum's stacked rows
+    √(w Arrᵢᵢ) (Rxᵢ, Ruᵢ), equal the dense Σ Rxᵀ Arr Rx, Rxᵀ Arr Ru, Ruᵀ Arr Ru (quadratic and barrier
+    activations, some rows active)."""
     model, state, costs = contact_model(name, extra_costs=False)
     foot = robots.feet(name)[0]
     cone = locomo.FrictionCone(np.eye(3), 0.3, 4)

@@ -256,8 +256,11 @@ def test_structured_riccati_equals_dense(name, threads, bounded):
     def close(xs, ys, tol):
         return all(x.size == 0 or np.abs(x - y).max() <= tol * max(1.0, np.abs(y).max()) for x, y in zip(xs, ys))
 
-    a, b = solve(True, 0), solve(False, 0)  # one backward pass at the warm start
-    assert close(a.Vxx, b.Vxx, 1e-10) and close(a.K, b.K, 1e-10) and close(a.k, b.k, 1e-10)
+    # one backward pass at the warm start. Two solves with the same products already differ by up to
+    # ~1e-10 relative in K (AVX sums depend on the alignment of the solver's buffers; Quu is poorly
+    # conditioned), so the two algorithms are compared at 1e-9.
+    a, b = solve(True, 0), solve(False, 0)
+    assert close(a.Vxx, b.Vxx, 1e-9) and close(a.K, b.K, 1e-9) and close(a.k, b.k, 1e-9)
     a, b = solve(True, 3), solve(False, 3)
     assert a.iter == b.iter == 3
     assert close(a.xs, b.xs, 1e-8) and a.cost == pytest.approx(b.cost, rel=1e-8)

@@ -5,6 +5,7 @@
 #include <unistd.h>
 #endif
 #include <algorithm>
+#include <cmath>
 #include <random>
 
 #include "locomo/core/activation.hpp"
@@ -158,7 +159,7 @@ std::shared_ptr<ResidualData> ResidualState::createData(DataCollector* shared) c
   state_->Jdiff(reference_, reference_, d->Rx, Argument::second);  // the constant blocks
   return d;
 }
-bool ResidualState::addDiagonalGaussNewton(const ResidualData& d, double w, const VecRef& Ar, const MatrixXd& Arr,
+void ResidualState::addDiagonalGaussNewton(const ResidualData& d, double w, const VecRef& Ar, const MatrixXd& Arr,
                                            GaussNewtonTerms out) const {
   const int k = state_->dense_jacobian_block(), n = nr_ - k;
   const auto D = d.Rx.topLeftCorner(k, k);
@@ -171,7 +172,6 @@ bool ResidualState::addDiagonalGaussNewton(const ResidualData& d, double w, cons
   Lx.tail(n) += w * Ar.tail(n);
   Lxx.topLeftCorner(k, k).noalias() += w * D.transpose() * arrD;
   Lxx.diagonal().tail(n) += w * arr.tail(n);
-  return true;
 }
 
 ResidualControl::ResidualControl(std::shared_ptr<State> state, const VecRef& reference)
@@ -180,11 +180,10 @@ ResidualControl::ResidualControl(std::shared_ptr<State> state, const VecRef& ref
 }
 void ResidualControl::calc(ResidualData& d, const VecRef&, const VecRef& u) const { d.r = u - reference_; }
 void ResidualControl::calcDiff(ResidualData&, const VecRef&, const VecRef&) const {}
-bool ResidualControl::addDiagonalGaussNewton(const ResidualData&, double w, const VecRef& Ar, const MatrixXd& Arr,
+void ResidualControl::addDiagonalGaussNewton(const ResidualData&, double w, const VecRef& Ar, const MatrixXd& Arr,
                                              GaussNewtonTerms out) const {
   out.Lu += w * Ar;
   out.Luu.diagonal() += w * Arr.diagonal();
-  return true;
 }
 std::shared_ptr<ResidualData> ResidualControl::createData(DataCollector* shared) const {
   auto d = Residual::createData(shared);
@@ -237,14 +236,18 @@ double CostSum::term_cost(const CostSumData& data, const std::string& name) cons
 
 std::shared_ptr<CostSumData> CostSum::createData(DataCollector* shared) const {
   auto d = std::make_shared<CostSumData>();
+  Eigen::Index stacked_rows = 0;
   for (const auto& t : terms_) {
     CostTermData td;
     td.residual = t.residual->createData(shared);
     td.activation = t.activation->createData();
     td.ArrRx = MatrixXd::Zero(t.residual->nr(), state_->ndx());
     td.ArrRu = MatrixXd::Zero(t.residual->nr(), nu_);
+    if (t.activation->diagonal_hessian() && !t.residual->has_structured_gauss_newton())
+      stacked_rows += t.residual->nr();
     d->terms.push_back(std::move(td));
   }
+  d->gauss_newton_rows = MatrixXd::Zero(state_->ndx() + nu_, stacked_rows);
   return d;
 }
 
@@ -284,6 +287,10 @@ void CostSum::calcDiff(CostSumData& d, const VecRef& x, const VecRef& u, CostDer
   Lxx.setZero();
   Lxu.setZero();
   Luu.setZero();
+  const int ndx = state_->ndx();
+  MatrixXd& J = d.gauss_newton_rows;
+  Eigen::Index stacked = 0;            // columns of J in use
+  bool stacked_x = false, stacked_u = false;
   for (std::size_t i = 0; i < terms_.size(); ++i) {
     const CostTerm& t = terms_[i];
     if (!t.active) continue;
@@ -292,30 +299,56 @@ void CostSum::calcDiff(CostSumData& d, const VecRef& x, const VecRef& u, CostDer
     ActivationData& ad = *td.activation;
     t.residual->calcDiff(rd, x, u);
     t.activation->calcDiff(ad, rd.r);
+    const bool diagonal = t.activation->diagonal_hessian();
+    const auto arr = ad.Arr.diagonal();
     // an inactive barrier (cone satisfied, joint within limits) has Ar = 0, Arr = 0: nothing to add
-    if (t.activation->diagonal_hessian() && ad.Ar.isZero(0.) && ad.Arr.diagonal().isZero(0.)) continue;
+    if (diagonal && ad.Ar.isZero(0.) && arr.isZero(0.)) continue;
     const double w = t.weight;
-    if (t.activation->diagonal_hessian() &&
-        t.residual->addDiagonalGaussNewton(rd, w, ad.Ar, ad.Arr, {Lx, Lu, Lxx, Lxu, Luu, td.ArrRx, td.ArrRu}))
+    if (diagonal && t.residual->has_structured_gauss_newton()) {
+      t.residual->addDiagonalGaussNewton(rd, w, ad.Ar, ad.Arr, {Lx, Lu, Lxx, Lxu, Luu, td.ArrRx, td.ArrRu});
       continue;
+    }
     const bool x_dep = t.residual->q_dependent() || t.residual->v_dependent();
     const bool u_dep = t.residual->u_dependent() && nu_ > 0;
-    if (t.activation->diagonal_hessian()) {
-      if (x_dep) td.ArrRx.noalias() = ad.Arr.diagonal().asDiagonal() * rd.Rx;
-      if (u_dep) td.ArrRu.noalias() = ad.Arr.diagonal().asDiagonal() * rd.Ru;
+    if (x_dep) Lx.noalias() += w * rd.Rx.transpose() * ad.Ar;
+    if (u_dep) Lu.noalias() += w * rd.Ru.transpose() * ad.Ar;
+    const int nr = int(rd.r.size());
+    if (diagonal && (arr.array() >= 0.).all() && stacked + nr <= J.cols()) {
+      for (int r = 0; r < nr; ++r) {  // the row √(w Arrᵣᵣ) (Rxᵣ, Ruᵣ), for Arrᵣᵣ > 0
+        if (arr[r] == 0.) continue;
+        const double s = std::sqrt(w * arr[r]);
+        auto row = J.col(stacked++);
+        if (x_dep) row.head(ndx) = s * rd.Rx.row(r).transpose();
+        else row.head(ndx).setZero();
+        if (u_dep) row.tail(nu_) = s * rd.Ru.row(r).transpose();
+        else row.tail(nu_).setZero();
+      }
+      stacked_x = stacked_x || x_dep;
+      stacked_u = stacked_u || u_dep;
+      continue;
+    }
+    // a dense Arr (or a diagonal one with negative entries): w Rᵀ (Arr R) per term
+    if (diagonal) {
+      if (x_dep) td.ArrRx.noalias() = arr.asDiagonal() * rd.Rx;
+      if (u_dep) td.ArrRu.noalias() = arr.asDiagonal() * rd.Ru;
     } else {
       if (x_dep) td.ArrRx.noalias() = ad.Arr * rd.Rx;
       if (u_dep) td.ArrRu.noalias() = ad.Arr * rd.Ru;
     }
-    if (x_dep) {
-      Lx.noalias() += w * rd.Rx.transpose() * ad.Ar;
-      Lxx.noalias() += w * rd.Rx.transpose() * td.ArrRx;
-    }
+    if (x_dep) Lxx.noalias() += w * rd.Rx.transpose() * td.ArrRx;
     if (u_dep) {
-      Lu.noalias() += w * rd.Ru.transpose() * ad.Ar;
       Luu.noalias() += w * rd.Ru.transpose() * td.ArrRu;
       if (x_dep) Lxu.noalias() += w * rd.Rx.transpose() * td.ArrRu;
     }
+  }
+  if (stacked == 0) return;
+  // the stacked rows' Hessian terms: [Lxx Lxu; · Luu] += Jᵀ J
+  const auto Jx = J.topLeftCorner(ndx, stacked);
+  const auto Ju = J.block(ndx, 0, nu_, stacked);
+  if (stacked_x) Lxx.noalias() += Jx * Jx.transpose();
+  if (stacked_u) {
+    Luu.noalias() += Ju * Ju.transpose();
+    if (stacked_x) Lxu.noalias() += Jx * Ju.transpose();
   }
 }
 

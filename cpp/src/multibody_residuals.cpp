@@ -476,34 +476,6 @@ void ResidualContactLinear::calcDiff(ResidualData& data, const VecRef&, const Ve
   times_force_rows(A_, c.dforce_du, d.Ru);
 }
 
-bool ResidualContactLinear::addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar,
-                                                   const MatrixXd& Arr, GaussNewtonTerms out) const {
-  const auto& d = static_cast<const ContactData&>(data);
-  const ContactForceData& c = (*d.mb->contacts)[d.index];
-  if (!c.active) return true;  // Rx = Ru = 0
-  const int k = int(A_.cols()), ndx = int(c.dforce_dx.cols()), nu = int(c.dforce_du.cols());
-  if (k > nr_ || k > 6) return false;  // the scratch holds k rows
-  using Mat6 = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6>;  // on the stack
-  using Vec6 = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 6, 1>;
-  Mat6 H = Mat6::Zero(k, k);  // Aᵀ Arr A over the active rows
-  for (int i = 0; i < nr_; ++i)
-    if (Arr(i, i) != 0.) H.noalias() += Arr(i, i) * A_.row(i).transpose() * A_.row(i);
-  Vec6 g(k);
-  g.noalias() = A_.transpose() * Ar;
-  const auto dx = c.dforce_dx.topRows(k);
-  const auto du = c.dforce_du.topRows(k);
-  auto Hdx = out.scratch_x.topLeftCorner(k, ndx);
-  auto Hdu = out.scratch_u.topLeftCorner(k, nu);
-  Hdx.noalias() = H * dx;
-  Hdu.noalias() = H * du;
-  out.Lx.noalias() += w * dx.transpose() * g;
-  out.Lu.noalias() += w * du.transpose() * g;
-  out.Lxx.noalias() += w * dx.transpose() * Hdx;
-  out.Lxu.noalias() += w * dx.transpose() * Hdu;
-  out.Luu.noalias() += w * du.transpose() * Hdu;
-  return true;
-}
-
 namespace {
 VectorXd check_force_reference(const VecRef& reference) {
   if (reference.size() != 3 && reference.size() != 6)

@@ -1,5 +1,7 @@
 // Named sum of costs, each weight · activation(residual(x, u)), with Gauss–Newton derivatives:
 // Lx = Σ w Rxᵀ Ar, Lxx = Σ w Rxᵀ Arr Rx, Lxu = Σ w Rxᵀ Arr Ru, Luu = Σ w Ruᵀ Arr Ru.
+// Under a diagonal Arr ≥ 0 the Hessian terms are Jᵀ J over the stacked rows √(w Arrᵢᵢ) (Rxᵢ, Ruᵢ) with
+// Arrᵢᵢ > 0 of every such term: one product for the whole sum, and a barrier's satisfied rows drop out.
 #pragma once
 
 #include <vector>
@@ -20,12 +22,14 @@ struct CostTerm {
 struct CostTermData {
   std::shared_ptr<ResidualData> residual;
   std::shared_ptr<ActivationData> activation;
-  MatrixXd ArrRx, ArrRu;  // Arr·Rx and Arr·Ru, reused for the Hessian blocks
+  MatrixXd ArrRx, ArrRu;  // Arr·Rx and Arr·Ru (dense Arr, or one with negative entries); scratch of
+                          // the structured Gauss–Newton terms
   double cost = 0.;
 };
 
 struct CostSumData {
   std::vector<CostTermData> terms;  // same order as CostSum::terms()
+  MatrixXd gauss_newton_rows;       // (ndx + nu) × Σ nr: the stacked rows √(w Arrᵢᵢ) (Rxᵢ, Ruᵢ), as columns
   double cost = 0.;
 };
 

@@ -39,14 +39,14 @@ class Residual {
   void calc(ResidualData& data, const VecRef& x) const { calc(data, x, u_zero_); }
   void calcDiff(ResidualData& data, const VecRef& x) const { calcDiff(data, x, u_zero_); }
   virtual std::shared_ptr<ResidualData> createData(DataCollector* shared) const;
-  /// Gauss–Newton terms under a diagonal activation Hessian Arr: Lx += w Rxᵀ Ar, Lxx += w Rxᵀ Arr Rx
-  /// and the same in (x, u) and u (scratch: nr × ndx and nr × nu). Residuals with structured Jacobians
-  /// add them cheaply and return true; the default returns false and the cost sum uses the dense
-  /// Jacobians.
-  virtual bool addDiagonalGaussNewton(const ResidualData&, double /*w*/, const VecRef& /*Ar*/, const MatrixXd& /*Arr*/,
-                                      GaussNewtonTerms /*out*/) const {
-    return false;
-  }
+  /// True when the residual adds its own Gauss–Newton terms under a diagonal activation Hessian
+  /// (addDiagonalGaussNewton) through the structure of its Jacobians; the cost sum otherwise stacks the
+  /// rows of the dense Jacobians (CostSum::calcDiff).
+  virtual bool has_structured_gauss_newton() const { return false; }
+  /// Lx += w Rxᵀ Ar, Lxx += w Rxᵀ Arr Rx and the same in (x, u) and u, for a diagonal Arr (scratch:
+  /// nr × ndx and nr × nu). Only called when has_structured_gauss_newton().
+  virtual void addDiagonalGaussNewton(const ResidualData&, double /*w*/, const VecRef& /*Ar*/, const MatrixXd& /*Arr*/,
+                                      GaussNewtonTerms /*out*/) const {}
 
   const std::shared_ptr<State>& state() const { return state_; }
   int nr() const { return nr_; }
@@ -71,7 +71,8 @@ class ResidualState : public Residual {
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
   /// Rx = blockdiag(D, I) (State::dense_jacobian_block): only D enters the products.
-  bool addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr,
+  bool has_structured_gauss_newton() const override { return true; }
+  void addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr,
                               GaussNewtonTerms out) const override;
 
  private:
@@ -87,7 +88,8 @@ class ResidualControl : public Residual {
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
   /// Ru = I: Lu += w Ar, Luu += w Arr.
-  bool addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr,
+  bool has_structured_gauss_newton() const override { return true; }
+  void addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr,
                               GaussNewtonTerms out) const override;
 
  private:

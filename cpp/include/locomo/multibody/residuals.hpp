@@ -227,9 +227,6 @@ class ResidualContactLinear : public ResidualMultibody {
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   /// Throws unless the shared data has the contact, with at least A.cols() force entries.
   std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
-  /// Rx = A ∂λ/∂x: Rxᵀ Arr Rx = ∂λᵀ (Aᵀ Arr A) ∂λ, products of the contact's dimension (≤ 6) instead of nr.
-  bool addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr,
-                              GaussNewtonTerms out) const override;
   const std::string& contact() const { return contact_; }
 
  protected:
