@@ -485,6 +485,7 @@ void DifferentialActionModelFreeFwdDynamics::calcDynamicsDiff(DifferentialAction
 // ---------------------------------------------------------------- contact forward dynamics
 ConstraintKKTData::ConstraintKKTData(int nv, int nc_total, int ncols)
     : Jc(MatrixXd::Zero(nc_total, nv)), W(MatrixXd::Zero(nv, nc_total)), Minv_factor(MatrixXd::Zero(nv, nv)),
+      z(VectorXd::Zero(nv)),
       schur(MatrixXd::Zero(nc_total, nc_total)), drift(VectorXd::Zero(nc_total)), lambda(VectorXd::Zero(nc_total)),
       dconstraint_dx(MatrixXd::Zero(nc_total, 2 * nv)), rhs(MatrixXd::Zero(nv, ncols)), Minv(MatrixXd::Zero(nv, nv)),
       Sinv(MatrixXd::Zero(nc_total, nc_total)), schur_factor_inv(MatrixXd::Zero(nc_total, nc_total)),
@@ -557,22 +558,23 @@ void DifferentialActionModelContactFwdDynamics::calcDynamics(DifferentialActionD
   }
   k.nc = row;
 
-  // eq. 3.15 through the Schur complement: a_free = M⁻¹(τ − b),
-  // λ = −(Jc M⁻¹ Jcᵀ + ρ I)⁻¹ (a0 + Jc a_free), a = M⁻¹(τ − b + Jcᵀ λ)
+  // eq. 3.15 through the Schur complement: λ = −(Jc M⁻¹ Jcᵀ + ρ I)⁻¹ (a0 + Jc M⁻¹ (τ − b)),
+  // a = M⁻¹(τ − b + Jcᵀ λ). With M⁻¹ = Rᵀ R and W = R Jcᵀ (factorize_kkt): z = R (τ − b),
+  // λ = −S⁻¹ (a0 + Wᵀ z), a = Rᵀ (z + W λ): dense products with the factor instead of sparse solves.
   if (!factorize_kkt(model, pin, k, damping_)) {
     set_constraints_nan(k, d.xout);
   } else {
     d.xout = d.tau - pin.nle;
+    k.z.noalias() = k.Minv_factor * d.xout;
     if (k.nc > 0) {
+      const auto W = k.W.leftCols(k.nc);
       auto lambda = k.lambda.head(k.nc);
-      pinocchio::cholesky::solve(model, pin, d.xout);
       lambda = -k.drift.head(k.nc);
-      lambda.noalias() -= k.Jc.topRows(k.nc) * d.xout;
+      lambda.noalias() -= W.transpose() * k.z;
       schur_solve_in_place(k, lambda);
-      d.xout = d.tau - pin.nle;
-      d.xout.noalias() += k.Jc.topRows(k.nc).transpose() * lambda;
+      k.z.noalias() += W * lambda;
     }
-    pinocchio::cholesky::solve(model, pin, d.xout);
+    d.xout.noalias() = k.Minv_factor.transpose() * k.z;
   }
   scatter_forces(*contacts_, k, d.contacts, false, mstate_->ndx());
 
