@@ -590,7 +590,7 @@ bool SolverDDP::riccatiStep(long t, bool allow_two_threads) {
   }
   mirror_lower(Vxx_[t]);
   Vxx_[t].diagonal().array() += reg_;
-  return Vx_[t].allFinite() && Vxx_[t].allFinite();
+  return all_finite(Vx_[t]) && all_finite(Vxx_[t]);
 }
 
 void SolverDDP::expectedImprovement() {
@@ -648,7 +648,7 @@ double SolverDDP::forwardPass(double alpha) {
     models[t]->calc(*datas[t], xs_try_[t], us_try_[t]);
     cost += datas[t]->cost;
     xnext_ = datas[t]->xnext;
-    if (!std::isfinite(cost) || !xnext_.allFinite()) return std::numeric_limits<double>::infinity();
+    if (!std::isfinite(cost) || !all_finite(xnext_)) return std::numeric_limits<double>::infinity();
   }
   const auto& tstate = *problem_->terminal_model()->state();
   if (close_all) {

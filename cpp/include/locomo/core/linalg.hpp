@@ -50,6 +50,13 @@ void invert_lower_triangular(const In& L, Out&& X) {
   }
 }
 
+/// Every entry finite, as one vectorized sum: x − x is 0 for a finite x and NaN for ±inf or NaN.
+/// (Eigen's allFinite() tests entry by entry with an early exit, a loop the compiler does not vectorize.)
+template <class Derived>
+bool all_finite(const Eigen::MatrixBase<Derived>& m) {
+  return (m - m).sum() == 0.;
+}
+
 /// A⁻¹ = L⁻ᵀ L⁻¹ = Xᵀ X for a symmetric positive-definite A from its lower Cholesky factor L (A = L Lᵀ);
 /// X (same size) receives L⁻¹.
 template <class In, class Scratch, class Out>
