@@ -116,12 +116,14 @@ void set_constraints_nan(ConstraintKKTData& k, VecOut out) {
   out.setConstant(nan);
 }
 
-/// Splits the stacked λ (and derivatives) of the active constraints into the per-contact data.
+/// Splits the stacked λ (and, with derivatives, ∂λ/∂x and ∂λ/∂u: ndx and nu columns) of the active
+/// constraints into the per-contact data.
 template <class Set>
 void scatter_forces(const Set& set, const ConstraintKKTData& k, std::vector<ContactForceData>& forces,
-                    bool derivatives, int ndx) {
+                    bool derivatives, int ndx, int nu) {
   int row = 0;
   const auto& entries = set.entries();
+  const auto dlambda = k.active_dlambda(derivatives ? ndx + nu : 0);  // [∂λ/∂x, ∂λ/∂u]
   for (std::size_t i = 0; i < entries.size(); ++i) {
     ContactForceData& f = forces[i];
     f.active = entries[i].active;
@@ -135,8 +137,8 @@ void scatter_forces(const Set& set, const ConstraintKKTData& k, std::vector<Cont
     }
     const int dim = f.dimension;
     if (derivatives) {
-      f.dforce_dx = k.dlambda.block(row, 0, dim, ndx);
-      f.dforce_du = k.dlambda.block(row, ndx, dim, f.dforce_du.cols());
+      f.dforce_dx = dlambda.block(row, 0, dim, ndx);
+      f.dforce_du = dlambda.block(row, ndx, dim, nu);
     } else {
       f.force = k.lambda.segment(row, dim);
     }
@@ -576,7 +578,7 @@ void DifferentialActionModelContactFwdDynamics::calcDynamics(DifferentialActionD
     }
     d.xout.noalias() = k.Minv_factor.transpose() * k.z;
   }
-  scatter_forces(*contacts_, k, d.contacts, false, mstate_->ndx());
+  scatter_forces(*contacts_, k, d.contacts, false, mstate_->ndx(), nu_);
 
   // shared data for the residuals: kinematics at (q, v, a), frames, CoM
   add_joint_accelerations(model, pin, d.xout, d.joint_dacc);
@@ -632,11 +634,11 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
       const auto Jc = k.Jc.topRows(nc);
       auto MinvJt = k.rhs.middleCols(ny, nc);
       MinvJt.noalias() = k.Minv * Jc.transpose();
-      auto Sinv = k.Sinv.topLeftCorner(nc, nc);  // from calc's factor S = L Lᵀ
-      inverse_from_cholesky(k.schur.topLeftCorner(nc, nc), k.schur_factor_inv.topLeftCorner(nc, nc), Sinv);
-      auto SinvJc = k.SinvJc.topRows(nc);
+      auto Sinv = k.contiguous(k.Sinv, nc, nc);  // from calc's factor S = L Lᵀ
+      inverse_from_cholesky(k.schur.topLeftCorner(nc, nc), k.contiguous(k.schur_factor_inv, nc, nc), Sinv);
+      auto SinvJc = k.contiguous(k.SinvJc, nc, nv);
       SinvJc.noalias() = Sinv * Jc;
-      auto dl = k.dlambda.topLeftCorner(nc, ny);
+      auto dl = k.active_dlambda(ny);
       dl.leftCols(ndx).noalias() = -Sinv * k.dconstraint_dx.topRows(nc);
       dl.rightCols(nu_).setZero();
       dl.noalias() -= SinvJc * Y;
@@ -644,7 +646,7 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
       d.Fu.noalias() += MinvJt * dl.rightCols(nu_);
     }
   }
-  scatter_forces(*contacts_, k, d.contacts, true, ndx);
+  scatter_forces(*contacts_, k, d.contacts, true, ndx, nu_);
   pinocchio::jacobianCenterOfMass(model, pin, false);
 }
 
@@ -760,7 +762,7 @@ void ActionModelImpulseFwdDynamics::calcImpulse(ActionDataImpulseFwdDynamics& d,
       vnext += d.dv;
     }
   }
-  scatter_forces(*impulses_, k, d.contacts, false, mstate_->ndx());
+  scatter_forces(*impulses_, k, d.contacts, false, mstate_->ndx(), 0);
 }
 
 void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics& d, const VecRef& x) const {
@@ -810,7 +812,7 @@ void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics
     dvnext_dq = Y;
     dvnext_dv.setIdentity();
     if (nc > 0) {
-      auto dl = k.dlambda.topLeftCorner(nc, 2 * nv);
+      auto dl = k.active_dlambda(2 * nv);
       dl.leftCols(nv) = -k.dconstraint_dx.block(0, 0, nc, nv);
       dl.leftCols(nv).noalias() -= k.Jc.topRows(nc) * Y;
       dl.rightCols(nv) = -(1. + e) * k.Jc.topRows(nc);
@@ -819,7 +821,7 @@ void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics
       dvnext_dv.noalias() += MinvJt * dl.rightCols(nv);
     }
   }
-  scatter_forces(*impulses_, k, d.contacts, true, mstate_->ndx());
+  scatter_forces(*impulses_, k, d.contacts, true, mstate_->ndx(), 0);
   // shared data for the residuals: kinematics and their derivatives at the node state (q, v⁻, 0)
   pinocchio::computeForwardKinematicsDerivatives(model, pin, q, v, d.zero_nv);
   pinocchio::jacobianCenterOfMass(model, pin, false);

@@ -62,8 +62,16 @@ struct ConstraintKKTData {
   MatrixXd Sinv;               // S⁻¹ = (Jc M⁻¹ Jcᵀ + ρ I)⁻¹
   MatrixXd schur_factor_inv;   // L⁻¹ with S = L Lᵀ, so S⁻¹ = L⁻ᵀ L⁻¹
   MatrixXd SinvJc;             // S⁻¹ Jc
-  MatrixXd dlambda;            // nc_total × ncols
+  MatrixXd dlambda;            // nc_total × ncols; the active rows through active_dlambda
   std::vector<pinocchio::Force> fext;  // per joint (LOCAL)
+
+  /// The first rows × cols entries of a buffer as one contiguous matrix (leading dimension `rows`):
+  /// products into it are single passes, where a block of the full-size buffer is written column by
+  /// column (one memset per column, for instance).
+  static Eigen::Map<MatrixXd> contiguous(MatrixXd& buffer, int rows, int cols) { return {buffer.data(), rows, cols}; }
+  /// ∂λ of the active constraints (nc × cols), contiguous.
+  Eigen::Map<MatrixXd> active_dlambda(int cols) { return contiguous(dlambda, nc, cols); }
+  Eigen::Map<const MatrixXd> active_dlambda(int cols) const { return {dlambda.data(), nc, cols}; }
 };
 
 class DifferentialActionModelContactFwdDynamics;
