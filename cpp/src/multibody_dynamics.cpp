@@ -757,8 +757,8 @@ void ActionModelImpulseFwdDynamics::calcImpulse(ActionDataImpulseFwdDynamics& d,
       auto lambda = k.lambda.head(k.nc);
       lambda.noalias() = -(1. + restitution_) * (k.Jc.topRows(k.nc) * v);
       schur_solve_in_place(k, lambda);
-      d.dv.noalias() = k.Jc.topRows(k.nc).transpose() * lambda;
-      pinocchio::cholesky::solve(model, pin, d.dv);
+      k.z.noalias() = k.W.leftCols(k.nc) * lambda;  // M⁻¹ Jcᵀ Λ = Rᵀ W Λ (factorize_kkt)
+      d.dv.noalias() = k.Minv_factor.transpose() * k.z;
       vnext += d.dv;
     }
   }
@@ -801,12 +801,12 @@ void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics
   } else {
     // q: Y = −M⁻¹ ∂RNEA/∂q, ∂Λ = −S⁻¹(∂(Jc w)/∂q + Jc Y), ∂v⁺ = Y + M⁻¹Jcᵀ ∂Λ
     // v⁻: ∂Λ = −(1 + e) S⁻¹ Jc, ∂v⁺ = I + M⁻¹Jcᵀ ∂Λ
-    k.rhs.leftCols(nv) = -pin.dtau_dq;
-    k.rhs.middleCols(nv, nc) = k.Jc.topRows(nc).transpose();
-    auto rhs = k.rhs.leftCols(nv + nc);
-    pinocchio::cholesky::solve(model, pin, rhs);
-    const auto Y = k.rhs.leftCols(nv);
-    const auto MinvJt = k.rhs.middleCols(nv, nc);
+    // through calc's factor (same q): M⁻¹ = Rᵀ R, M⁻¹ Jcᵀ = Rᵀ W
+    k.Minv.noalias() = k.Minv_factor.transpose() * k.Minv_factor;
+    auto Y = k.rhs.leftCols(nv);
+    Y.noalias() = -k.Minv * pin.dtau_dq;
+    auto MinvJt = k.rhs.middleCols(nv, nc);
+    MinvJt.noalias() = k.Minv_factor.transpose() * k.W.leftCols(nc);
     auto dvnext_dq = d.Fx.bottomLeftCorner(nv, nv);
     auto dvnext_dv = d.Fx.bottomRightCorner(nv, nv);
     dvnext_dq = Y;
