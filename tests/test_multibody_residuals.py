@@ -272,6 +272,8 @@ def contact_model(name, extra_costs=True):
     R *= np.sign(np.linalg.det(R))
     costs.add("force", locomo.ResidualContactForce(state, foot, np.random.randn(6 if six else 3), nu), 1.0)
     costs.add("friction", locomo.ResidualContactFrictionCone(state, foot, locomo.FrictionCone(R, 0.6, 6), nu), 1.0)
+    # the gaits' 4 facets (5 rows): a kernel of its own (times_force_rows)
+    costs.add("friction4", locomo.ResidualContactFrictionCone(state, foot, locomo.FrictionCone(R, 0.6, 4), nu), 1.0)
     if six:
         costs.add("wrench", locomo.ResidualContactWrenchCone(state, foot, locomo.WrenchCone(R, 0.6, (0.1, 0.05)), nu), 1.0)
         costs.add("cop", locomo.ResidualContactCoPPosition(state, foot, locomo.CoPSupport(R, (0.1, 0.05)), nu), 1.0)
@@ -315,7 +317,7 @@ def test_residuals_inside_contact_dynamics(name):
     x, u = state.rand(), np.random.randn(model.nu)
     aim_costs_near(costs, x)
     errors = residual_jacobian_errors(model, state, costs, x, u)
-    assert set(errors) >= {"force", "friction", "placement", "momentum"}
+    assert set(errors) >= {"force", "friction", "friction4", "placement", "momentum"}
     worst = max(max(e) for e in errors.values())
     assert worst < FD_TOL, errors
 

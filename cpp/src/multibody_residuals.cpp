@@ -440,9 +440,11 @@ void ResidualContactLinear::calc(ResidualData& data, const VecRef&, const VecRef
 namespace {
 /// out = A F[:K, :] for a compile-time inner size K (3 or 6 force entries), as plain loops the compiler
 /// unrolls over K: at these sizes (a cone's 4–17 rows) a matrix product's set-up costs more than the work.
-template <int K>
+/// Rows > 0 fixes A's row count too (the gaits' cones), so that the loop over rows unrolls as well.
+template <int K, int Rows = 0>
 void times_force_rows(const MatrixXd& A, const MatrixXd& F, MatrixXd& out) {
-  const Eigen::Index rows = A.rows(), lda = A.outerStride(), ldf = F.outerStride(), ldo = out.outerStride();
+  const Eigen::Index rows = Rows > 0 ? Rows : A.rows(), lda = rows,  // A: a plain column-major matrix
+      ldf = F.outerStride(), ldo = out.outerStride();
   for (Eigen::Index j = 0; j < F.cols(); ++j) {
     const double* f = F.data() + j * ldf;
     double* o = out.data() + j * ldo;
@@ -455,8 +457,12 @@ void times_force_rows(const MatrixXd& A, const MatrixXd& F, MatrixXd& out) {
   }
 }
 void times_force_rows(const MatrixXd& A, const MatrixXd& F, MatrixXd& out) {
-  if (A.cols() == 3)
+  if (A.cols() == 3 && A.rows() == 5)  // friction cone, 4 facets
+    times_force_rows<3, 5>(A, F, out);
+  else if (A.cols() == 3)
     times_force_rows<3>(A, F, out);
+  else if (A.cols() == 6 && A.rows() == 17)  // wrench cone, 4 facets
+    times_force_rows<6, 17>(A, F, out);
   else if (A.cols() == 6)
     times_force_rows<6>(A, F, out);
   else
