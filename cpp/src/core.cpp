@@ -305,7 +305,7 @@ void CostSum::calcDiff(CostSumData& d, const VecRef& x, const VecRef& u, CostDer
     if (diagonal && ad.Ar.isZero(0.) && arr.isZero(0.)) continue;
     const double w = t.weight;
     if (diagonal && t.residual->has_structured_gauss_newton()) {
-      t.residual->addDiagonalGaussNewton(rd, w, ad.Ar, ad.Arr, {Lx, Lu, Lxx, Lxu, Luu, td.ArrRx, td.ArrRu});
+      t.residual->addDiagonalGaussNewton(rd, w, ad.Ar, ad.Arr, {Lx, Lu, Lxx, Lxu, Luu, td.ArrRx});
       continue;
     }
     const bool x_dep = t.residual->q_dependent() || t.residual->v_dependent();

@@ -22,8 +22,8 @@ struct CostTerm {
 struct CostTermData {
   std::shared_ptr<ResidualData> residual;
   std::shared_ptr<ActivationData> activation;
-  MatrixXd ArrRx, ArrRu;  // Arr·Rx and Arr·Ru (dense Arr, or one with negative entries); scratch of
-                          // the structured Gauss–Newton terms
+  MatrixXd ArrRx, ArrRu;  // Arr·Rx and Arr·Ru (dense Arr, or one with negative entries); ArrRx is also
+                          // the scratch of the structured Gauss–Newton terms
   double cost = 0.;
 };
 

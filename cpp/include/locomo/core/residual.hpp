@@ -15,7 +15,7 @@ struct DataCollector {
 struct GaussNewtonTerms {
   VecOut Lx, Lu;
   MatOut Lxx, Lxu, Luu;
-  MatOut scratch_x, scratch_u;  // nr × ndx, nr × nu
+  MatOut scratch_x;  // nr × ndx
 };
 
 struct ResidualData {
@@ -44,7 +44,7 @@ class Residual {
   /// rows of the dense Jacobians (CostSum::calcDiff).
   virtual bool has_structured_gauss_newton() const { return false; }
   /// Lx += w Rxᵀ Ar, Lxx += w Rxᵀ Arr Rx and the same in (x, u) and u, for a diagonal Arr (scratch:
-  /// nr × ndx and nr × nu). Only called when has_structured_gauss_newton().
+  /// nr × ndx). Only called when has_structured_gauss_newton().
   virtual void addDiagonalGaussNewton(const ResidualData&, double /*w*/, const VecRef& /*Ar*/, const MatrixXd& /*Arr*/,
                                       GaussNewtonTerms /*out*/) const {}
 
