@@ -11,6 +11,7 @@
 #include "locomo/core/activation.hpp"
 #include "locomo/core/cost.hpp"
 #include "locomo/core/integrator.hpp"
+#include "locomo/core/linalg.hpp"
 #include "locomo/core/memory.hpp"
 #include "locomo/core/models.hpp"
 #include "locomo/core/problem.hpp"
@@ -511,13 +512,13 @@ void IntegratedActionModelEuler::calcDiff(ActionData& data, const VecRef& x, con
     const int k = state_->dense_jacobian_block();
     const double dt2 = dt_ * dt_;
     const auto D = d.Jdx_q.topLeftCorner(k, k);
-    d.Fx.topRows(k).noalias() = dt2 * D * dd.Fx.topRows(k);
+    D_times(D, dt2, dd.Fx.topRows(k), d.Fx.topRows(k));
     d.Fx.middleRows(k, nv - k) = dt2 * dd.Fx.bottomRows(nv - k);
     d.Fx.topLeftCorner(nv, nv) += d.Jx_q;
     d.Fx.topRightCorner(nv, nv) += dt_ * d.Jdx_q;
     d.Fx.bottomRows(nv) = dt_ * dd.Fx;
     d.Fx.bottomRightCorner(nv, nv).diagonal().array() += 1.;
-    d.Fu.topRows(k).noalias() = dt2 * D * dd.Fu.topRows(k);
+    D_times(D, dt2, dd.Fu.topRows(k), d.Fu.topRows(k));
     d.Fu.middleRows(k, nv - k) = dt2 * dd.Fu.bottomRows(nv - k);
     d.Fu.bottomRows(nv) = dt_ * dd.Fu;
   } else {

@@ -116,6 +116,18 @@ void set_constraints_nan(ConstraintKKTData& k, VecOut out) {
   out.setConstant(nan);
 }
 
+/// out = rows [row, row + dim) of in; 3D and 6D constraints fix the row count at compile time, so the
+/// copy of each column unrolls.
+template <class In>
+void copy_rows(const In& in, int row, int dim, MatrixXd& out) {
+  if (dim == 3)
+    out = in.template middleRows<3>(row);
+  else if (dim == 6)
+    out = in.template middleRows<6>(row);
+  else
+    out = in.middleRows(row, dim);
+}
+
 /// Splits the stacked λ (and, with derivatives, ∂λ/∂x and ∂λ/∂u: ndx and nu columns) of the active
 /// constraints into the per-contact data.
 template <class Set>
@@ -137,8 +149,8 @@ void scatter_forces(const Set& set, const ConstraintKKTData& k, std::vector<Cont
     }
     const int dim = f.dimension;
     if (derivatives) {
-      f.dforce_dx = dlambda.block(row, 0, dim, ndx);
-      f.dforce_du = dlambda.block(row, ndx, dim, nu);
+      copy_rows(dlambda.leftCols(ndx), row, dim, f.dforce_dx);
+      copy_rows(dlambda.rightCols(nu), row, dim, f.dforce_du);
     } else {
       f.force = k.lambda.segment(row, dim);
     }
@@ -238,11 +250,19 @@ void FrameConstraintModel::addForceDerivative(FrameConstraintData& d, pinocchio:
     d.fJf_df.topRows<3>().middleCols(c.start, c.size).noalias() = f_lin * Jw;
     if (dimension_ == 6) d.fJf_df.bottomRows<3>().middleCols(c.start, c.size).noalias() = f_ang * Jw;
   }
-  for (const ColumnRange& r : support_columns_)
-    for (const ColumnRange& c : support_columns_)
-      pin.dtau_dq.block(r.start, c.start, r.size, c.size).noalias() -=
-          d.fJf.topRows(dimension_).middleCols(r.start, r.size).transpose() *
-          d.fJf_df.topRows(dimension_).middleCols(c.start, c.size);
+  // −Jᵀ ∂f_local: inner size 3 or 6, fixed at compile time (a coefficient loop beats a general product)
+  const auto subtract_products = [&](auto rows) {
+    constexpr int dim = decltype(rows)::value;
+    for (const ColumnRange& r : support_columns_)
+      for (const ColumnRange& c : support_columns_)
+        pin.dtau_dq.block(r.start, c.start, r.size, c.size).noalias() -=
+            d.fJf.topRows<dim>().middleCols(r.start, r.size).transpose().lazyProduct(
+                d.fJf_df.topRows<dim>().middleCols(c.start, c.size));
+  };
+  if (dimension_ == 3)
+    subtract_products(std::integral_constant<int, 3>());
+  else
+    subtract_products(std::integral_constant<int, 6>());
 }
 
 void FrameConstraintModel::rotate_rows(const pinocchio::Data& pin, const MatRef& in, MatOut out) const {

@@ -352,29 +352,6 @@ void SolverDDP::denseQFunction(std::size_t t, const ActionData& d, bool two_thre
   }
 }
 
-/// Products with the k × k tangent block D of a floating base (k = 6: fixed-size coefficient kernels,
-/// which beat a general matrix product's set-up at this size; any k otherwise).
-///   add_Dt_times: out += s Dᵀ X (k rows),   times_D: out = s X D (k columns).
-using Matrix6d = Eigen::Matrix<double, 6, 6>;
-template <class DBlock, class In, class Out>
-static void add_Dt_times(const DBlock& D, double s, const In& X, Out&& out) {
-  if (D.rows() == 6) {
-    const Matrix6d Dt = s * D.transpose();
-    out.noalias() += Dt.lazyProduct(X);
-  } else {
-    out.noalias() += s * D.transpose() * X;
-  }
-}
-template <class In, class DBlock, class Out>
-static void times_D(const In& X, const DBlock& D, double s, Out&& out) {
-  if (D.rows() == 6) {
-    const Matrix6d sD = s * D;
-    out.noalias() = X.lazyProduct(sD);
-  } else {
-    out.noalias() = s * X * D;
-  }
-}
-
 /// out = Bᵀ X for an Euler node, B = [dt² Jdx_q; dt I] with Jdx_q = blockdiag(Ddx, I) (see
 /// eulerQFunction): dt² times the q rows of X (through Ddx), plus dt times its v rows. X has 2n rows,
 /// out n (matrices or vectors).

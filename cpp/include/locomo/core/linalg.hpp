@@ -65,4 +65,35 @@ void inverse_from_cholesky(const In& L, Scratch&& X, Out&& inverse) {
   inverse.noalias() = X.transpose() * X;
 }
 
+/// Products with the k × k tangent block D of a floating base (k = 6: fixed-size coefficient kernels,
+/// which beat a general matrix product's set-up at this size; any k otherwise).
+///   D_times: out = s D X,   add_Dt_times: out += s Dᵀ X (k rows),   times_D: out = s X D (k columns).
+template <class DBlock, class In, class Out>
+void D_times(const DBlock& D, double s, const In& X, Out&& out) {
+  if (D.rows() == 6) {
+    const Eigen::Matrix<double, 6, 6> sD = s * D;
+    out.noalias() = sD.lazyProduct(X);
+  } else {
+    out.noalias() = s * D * X;
+  }
+}
+template <class DBlock, class In, class Out>
+void add_Dt_times(const DBlock& D, double s, const In& X, Out&& out) {
+  if (D.rows() == 6) {
+    const Eigen::Matrix<double, 6, 6> sDt = s * D.transpose();
+    out.noalias() += sDt.lazyProduct(X);
+  } else {
+    out.noalias() += s * D.transpose() * X;
+  }
+}
+template <class In, class DBlock, class Out>
+void times_D(const In& X, const DBlock& D, double s, Out&& out) {
+  if (D.rows() == 6) {
+    const Eigen::Matrix<double, 6, 6> sD = s * D;
+    out.noalias() = X.lazyProduct(sD);
+  } else {
+    out.noalias() = s * X * D;
+  }
+}
+
 }  // namespace locomo
