@@ -116,16 +116,22 @@ void set_constraints_nan(ConstraintKKTData& k, VecOut out) {
   out.setConstant(nan);
 }
 
-/// out = rows [row, row + dim) of in; 3D and 6D constraints fix the row count at compile time, so the
-/// copy of each column unrolls.
-template <class In>
-void copy_rows(const In& in, int row, int dim, MatrixXd& out) {
+/// out = rows [row, row + Dim) of the column-major `in` (leading dimension ld), Dim fixed at compile
+/// time: each column is a few moves (an Eigen block assignment spends more on its set-up per column).
+template <int Dim>
+void copy_rows(const double* __restrict in, Eigen::Index ld, int row, MatrixXd& out) {
+  double* __restrict o = out.data();
+  for (Eigen::Index c = 0; c < out.cols(); ++c)
+    for (int r = 0; r < Dim; ++r) o[c * Dim + r] = in[c * ld + row + r];
+}
+void copy_rows(const double* in, Eigen::Index ld, int row, int dim, MatrixXd& out) {
   if (dim == 3)
-    out = in.template middleRows<3>(row);
+    copy_rows<3>(in, ld, row, out);
   else if (dim == 6)
-    out = in.template middleRows<6>(row);
+    copy_rows<6>(in, ld, row, out);
   else
-    out = in.middleRows(row, dim);
+    out = Eigen::Map<const MatrixXd, 0, Eigen::OuterStride<>>(in, ld, out.cols(), Eigen::OuterStride<>(ld))
+              .middleRows(row, dim);
 }
 
 /// Splits the stacked λ (and, with derivatives, ∂λ/∂x and ∂λ/∂u: ndx and nu columns) of the active
@@ -149,8 +155,8 @@ void scatter_forces(const Set& set, const ConstraintKKTData& k, std::vector<Cont
     }
     const int dim = f.dimension;
     if (derivatives) {
-      copy_rows(dlambda.leftCols(ndx), row, dim, f.dforce_dx);
-      copy_rows(dlambda.rightCols(nu), row, dim, f.dforce_du);
+      copy_rows(dlambda.data(), k.nc, row, dim, f.dforce_dx);
+      copy_rows(dlambda.data() + Eigen::Index(ndx) * k.nc, k.nc, row, dim, f.dforce_du);
     } else {
       f.force = k.lambda.segment(row, dim);
     }

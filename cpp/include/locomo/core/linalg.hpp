@@ -8,6 +8,12 @@
 
 namespace locomo {
 
+/// y[0..n) −= a x[0..n) for arrays that do not overlap (restrict: no run-time overlap check before the
+/// vectorized loop, which costs as much as the loop at these lengths).
+inline void subtract_scaled(Eigen::Index n, double a, const double* __restrict x, double* __restrict y) {
+  for (Eigen::Index i = 0; i < n; ++i) y[i] -= a * x[i];
+}
+
 /// X = U⁻¹ for a unit upper-triangular U (only the strict upper triangle is read), by back-substitution
 /// on the columns of the identity, reading U by columns. Skips the zero entries of each column, so it
 /// keeps the sparsity of a kinematic tree's mass-matrix factor (column j of U⁻¹ is nonzero only at the
@@ -24,8 +30,7 @@ void invert_unit_upper_triangular(const In& U, Out&& X) {
     for (Eigen::Index k = j; k > 0; --k) {
       const double xk = x[k];
       if (xk == 0.) continue;
-      const double* uk = u + k * ldu;
-      for (Eigen::Index i = 0; i < k; ++i) x[i] -= xk * uk[i];
+      subtract_scaled(k, xk, u + k * ldu, x);
     }
   }
 }
@@ -45,7 +50,7 @@ void invert_lower_triangular(const In& L, Out&& X) {
       const double* lk = l + k * ldl;
       const double xk = x[k] /= lk[k];
       if (xk == 0.) continue;
-      for (Eigen::Index i = k + 1; i < n; ++i) x[i] -= xk * lk[i];
+      subtract_scaled(n - k - 1, xk, lk + k + 1, x + k + 1);
     }
   }
 }
