@@ -62,7 +62,8 @@ bool factorize_kkt(const pinocchio::Model& model, pinocchio::Data& pin, Constrai
   pinocchio::cholesky::decompose(model, pin);
   // one explicit inverse beats Pinocchio's per-column kernels (Uiv, computeMinv) at these sizes
   invert_unit_upper_triangular(pin.U, k.Minv_factor);
-  k.Minv_factor = pin.Dinv.cwiseSqrt().asDiagonal() * k.Minv_factor;
+  k.z = pin.Dinv.cwiseSqrt();  // (scratch) once, not once per entry of the product below
+  k.Minv_factor = k.z.asDiagonal() * k.Minv_factor;
   const int nc = k.nc;
   k.solved = true;
   if (nc == 0) return true;
@@ -339,8 +340,13 @@ void ContactModel3D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatO
                                                     reference_frame_, v_dq, a_dq, a_dv, J);
   auto dq = da0_dx.leftCols(nv);
   auto dv = da0_dx.rightCols(nv);
-  dq = a_dq;
-  dv = a_dv;
+  if (gains_[1] != 0.) {
+    dq = a_dq + gains_[1] * v_dq;
+    dv = a_dv + gains_[1] * J;
+  } else {
+    dq = a_dq;
+    dv = a_dv;
+  }
   if (gains_[0] != 0.) {
     if (reference_frame_ == pinocchio::LOCAL) {
       // d(oRfᵀ (p − p_ref)) = Jlin dq + [oRfᵀ(p − p_ref)]× Jang dq
@@ -349,10 +355,6 @@ void ContactModel3D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatO
     } else {
       dq.noalias() += gains_[0] * J;  // d(p − p_ref) = J dq
     }
-  }
-  if (gains_[1] != 0.) {
-    dq.noalias() += gains_[1] * v_dq;
-    dv.noalias() += gains_[1] * J;
   }
 }
 

@@ -53,7 +53,7 @@ struct ConstraintKKTData {
   MatrixXd Jc;                 // nc_total × nv
   MatrixXd W;                  // nv × nc_total: R Jcᵀ, so Jc M⁻¹ Jcᵀ = Wᵀ W
   MatrixXd Minv_factor;        // nv × nv: R = D^-1/2 U⁻¹ with M = U D Uᵀ (upper triangular), M⁻¹ = Rᵀ R
-  VectorXd z;                  // nv: R (τ − b), then R (τ − b + Jcᵀ λ)
+  VectorXd z;                  // nv: R (τ − b), then R (τ − b + Jcᵀ λ) (scratch in factorize_kkt)
   MatrixXd schur;              // nc_total × nc_total: its lower triangle holds the Cholesky factor
   VectorXd drift, lambda;      // nc_total
   MatrixXd dconstraint_dx;     // nc_total × ndx: ∂(constraint)/∂x
