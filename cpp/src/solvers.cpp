@@ -266,13 +266,11 @@ bool SolverDDP::evaluate(bool recalc) {
   data_current_ = true;
   if (!std::isfinite(cost_)) return false;
   {
+    // the running nodes wait for the backward pass (pipelinedBackwardPass): each one is differentiated
+    // just before its Riccati step reads the derivatives (still in cache), or on the other thread
     ScopedTimer timer(timings_.calc_diff);
-    if (problem_->nthreads() == 1) {
-      problem_->calcDiff(xs_, us_);
-    } else {  // the running nodes: overlapped with the backward pass (pipelinedBackwardPass)
-      problem_->terminal_model()->calcDiff(*problem_->terminal_data(), xs_.back());
-      pending_diff_ = long(problem_->T()) - 1;
-    }
+    problem_->terminal_model()->calcDiff(*problem_->terminal_data(), xs_.back());
+    pending_diff_ = long(problem_->T()) - 1;
   }
   computeGaps();
   if (is_feasible_ || gap_norm_ == 0.) {
@@ -481,7 +479,16 @@ bool SolverDDP::pipelinedBackwardPass() {
   };
   bool ok = true;
   double riccati_time = 0., wall_time = 0.;
-  {
+  if (problem_->nthreads() == 1) {
+    ScopedTimer wall(wall_time);
+    startBackwardPass();
+    for (long t = T - 1; t >= 0; --t) {
+      models[std::size_t(t)]->calcDiff(*datas[std::size_t(t)], xs_[std::size_t(t)], us_[std::size_t(t)]);
+      if (!ok) continue;  // every node gets its derivatives, also after a failed step
+      ScopedTimer timer(riccati_time);
+      ok = riccatiStep(t, false);
+    }
+  } else {
     ScopedTimer wall(wall_time);
     startBackwardPass();
 #pragma omp parallel num_threads(problem_->nthreads())

@@ -171,14 +171,16 @@ class SolverDDP : public Solver {
   double th_acceptstep = 0.1, th_acceptnegstep = 2., th_stepdec = 0.5, th_stepinc = 0.01, th_grad = 1e-12;
 
  protected:
-  /// calc (if needed) + calcDiff + gaps; returns false on non-finite values. On several threads the
-  /// running nodes' calcDiff is left pending, for pipelinedBackwardPass.
+  /// calc (if needed) + the terminal calcDiff + gaps; returns false on non-finite values. The running
+  /// nodes' calcDiff is left pending, for pipelinedBackwardPass.
   bool evaluate(bool recalc);
   /// Riccati recursion with regularization reg_; false if Quu is not positive definite.
   bool backwardPass();
-  /// The same with the pending calcDiff overlapped: the other threads differentiate the nodes from the
-  /// last one down while this one runs the Riccati step of each node as soon as its derivatives are
-  /// ready (differentiating a later node itself while it waits). Same arithmetic, same result.
+  /// The same with the pending calcDiff interleaved. On one thread each node is differentiated just
+  /// before its Riccati step, which then reads its derivatives from cache. On several, the other threads
+  /// differentiate the nodes from the last one down while this one runs the Riccati step of each node as
+  /// soon as its derivatives are ready (differentiating a later node itself while it waits). Same
+  /// arithmetic, same result.
   bool pipelinedBackwardPass();
   /// V at the terminal node, stop = 0.
   void startBackwardPass();
