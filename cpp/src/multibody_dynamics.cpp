@@ -70,7 +70,7 @@ bool factorize_kkt(const pinocchio::Model& model, pinocchio::Data& pin, Constrai
   auto W = k.W.leftCols(nc);
   W.noalias() = k.Minv_factor.triangularView<Eigen::Upper>() * k.Jc.topRows(nc).transpose();
   Eigen::Ref<MatrixXd> S = k.schur.topLeftCorner(nc, nc);
-  S.triangularView<Eigen::Lower>() = W.transpose() * W;
+  gram_lower(W, S);
   S.diagonal().array() += damping;
   const double scale = S.diagonal().cwiseAbs().maxCoeff();
   Eigen::LLT<Eigen::Ref<MatrixXd>> llt(S);  // in place, reads the lower triangle

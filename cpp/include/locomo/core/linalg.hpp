@@ -55,6 +55,15 @@ void invert_lower_triangular(const In& L, Out&& X) {
   }
 }
 
+/// Lower triangle of S = Wᵀ W, one dot product of two columns of W per entry (a blocked product's set-up
+/// costs more than the arithmetic at the sizes of one node's constraints).
+template <class In, class Out>
+void gram_lower(const In& W, Out&& S) {
+  const Eigen::Index m = W.cols();
+  for (Eigen::Index j = 0; j < m; ++j)
+    for (Eigen::Index i = j; i < m; ++i) S(i, j) = W.col(i).dot(W.col(j));
+}
+
 /// Every entry finite, as one vectorized sum: x − x is 0 for a finite x and NaN for ±inf or NaN.
 /// (Eigen's allFinite() tests entry by entry with an early exit, a loop the compiler does not vectorize.)
 template <class Derived>
