@@ -152,3 +152,44 @@ def test_load_urdf(tmp_path):
     bad.write_text("<robot name='x'><link name='a'/><joint")
     with pytest.raises(ValueError, match="cannot build"):
         robots.load_urdf(bad)
+
+
+_TWO_LINKS = """<robot name="two_links">
+  <link name="base"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="arm"><inertial><mass value="0.5"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="wheel"><inertial><mass value="0.2"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="shoulder" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 1 0"/>
+    <limit lower="-2" upper="2" effort="10" velocity="5"/></joint>
+  <joint name="spin" type="continuous"><parent link="arm"/><child link="wheel"/><origin xyz="0 0 0.3"/><axis xyz="1 0 0"/></joint>
+</robot>"""
+
+
+@pytest.mark.parametrize("name", ["anymal", "talos", "solo12", "two_links", "two_links_fixed"])
+def test_state_operations_equal_pinocchio(name, tmp_path):
+    """⊕, ⊖ and their Jacobians equal Pinocchio's own functions on the whole model: the free-flyer +
+    1-dof layout takes a shortcut (the free-flyer's Lie group, unit blocks for the joints), a
+    continuous joint (SO(2)) or a fixed base the general path."""
+    pin = pytest.importorskip("pinocchio")
+    if name.startswith("two_links"):
+        path = tmp_path / "two_links.urdf"
+        path.write_text(_TWO_LINKS)
+        fixed = name.endswith("fixed")
+        robot = robots.load_urdf(path, floating_base=not fixed)
+        model = pin.buildModelFromUrdf(str(path)) if fixed else pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
+    else:
+        erd = pytest.importorskip("example_robot_data")
+        robot, model = robots.load(name), erd.load(name).model
+    state = locomo.StateMultibody(robot)
+    nq, nv = robot.nq, robot.nv
+    assert (model.nq, model.nv) == (nq, nv)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        x0, x1 = state.rand(), state.rand()
+        dx = rng.standard_normal(2 * nv)
+        q0, q1 = x0[:nq], x1[:nq]
+        np.testing.assert_allclose(state.diff(x0, x1)[:nv], pin.difference(model, q0, q1), atol=1e-12)
+        np.testing.assert_allclose(state.integrate(x0, dx)[:nq], pin.integrate(model, q0, dx[:nv]), atol=1e-12)
+        for wrt, arg in (("first", pin.ARG0), ("second", pin.ARG1)):
+            np.testing.assert_allclose(state.Jdiff(x0, x1, wrt)[:nv, :nv], pin.dDifference(model, q0, q1, arg), atol=1e-12)
+            np.testing.assert_allclose(state.Jintegrate(x0, dx, wrt)[:nv, :nv],
+                                       pin.dIntegrate(model, q0, dx[:nv], arg), atol=1e-12)

@@ -5,6 +5,7 @@
 #include <pinocchio/algorithm/center-of-mass.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/algorithm/model.hpp>
+#include <pinocchio/multibody/liegroup.hpp>
 #include <pinocchio/parsers/srdf.hpp>
 #include <pinocchio/parsers/urdf.hpp>
 
@@ -212,7 +213,15 @@ StateMultibody::StateMultibody(std::shared_ptr<Robot> robot)
     const bool identity = joint.nv() == 1 && (joint.nq() == 1 || joint.nq() == 2);  // R or SO(2)
     if (!identity) dense_jacobian_block_ = std::max(dense_jacobian_block_, joint.idx_v() + joint.nv());
   }
+  free_flyer_then_1dof_ = robot_->floating_base() && m.joints[1].shortname() == "JointModelFreeFlyer" &&
+                          dense_jacobian_block_ == 6;
+  free_flyer_then_vector_ = free_flyer_then_1dof_ && nq_ - 7 == nv_ - 6;  // no SO(2) joint
 }
+
+namespace {
+const pinocchio::SpecialEuclideanOperationTpl<3, double> kSE3;  // the free-flyer's Lie group
+pinocchio::ArgumentPosition argument(Argument wrt) { return wrt == Argument::first ? pinocchio::ARG0 : pinocchio::ARG1; }
+}  // namespace
 
 VectorXd StateMultibody::zero() const {
   VectorXd x = VectorXd::Zero(nx_);
@@ -234,12 +243,22 @@ VectorXd StateMultibody::rand() const {
 }
 
 void StateMultibody::integrate(const VecRef& x, const VecRef& dx, VecOut xout) const {
-  pinocchio::integrate(model(), x.head(nq_), dx.head(nv_), xout.head(nq_));
+  if (free_flyer_then_vector_) {
+    kSE3.integrate(x.head<7>(), dx.head<6>(), xout.head<7>());
+    xout.segment(7, nq_ - 7) = x.segment(7, nq_ - 7) + dx.segment(6, nv_ - 6);
+  } else {
+    pinocchio::integrate(model(), x.head(nq_), dx.head(nv_), xout.head(nq_));
+  }
   xout.tail(nv_) = x.tail(nv_) + dx.tail(nv_);
 }
 
 void StateMultibody::diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const {
-  pinocchio::difference(model(), x0.head(nq_), x1.head(nq_), dxout.head(nv_));
+  if (free_flyer_then_vector_) {
+    kSE3.difference(x0.head<7>(), x1.head<7>(), dxout.head<6>());
+    dxout.segment(6, nv_ - 6) = x1.segment(7, nq_ - 7) - x0.segment(7, nq_ - 7);
+  } else {
+    pinocchio::difference(model(), x0.head(nq_), x1.head(nq_), dxout.head(nv_));
+  }
   dxout.tail(nv_) = x1.tail(nv_) - x0.tail(nv_);
 }
 
@@ -256,15 +275,23 @@ void StateMultibody::Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argumen
 }
 
 void StateMultibody::JintegrateQ(const VecRef& x, const VecRef& dx, MatOut Jq, Argument wrt) const {
+  if (free_flyer_then_1dof_) {  // blockdiag(D, I): 1-dof joints integrate with unit Jacobians
+    Jq.setIdentity();
+    kSE3.dIntegrate(x.head<7>(), dx.head<6>(), Jq.topLeftCorner<6, 6>(), argument(wrt));
+    return;
+  }
   Jq.setZero();  // Pinocchio writes the joints' diagonal blocks only
-  pinocchio::dIntegrate(model(), x.head(nq_), dx.head(nv_), Jq,
-                        wrt == Argument::first ? pinocchio::ARG0 : pinocchio::ARG1);
+  pinocchio::dIntegrate(model(), x.head(nq_), dx.head(nv_), Jq, argument(wrt));
 }
 
 void StateMultibody::JdiffQ(const VecRef& x0, const VecRef& x1, MatOut Jq, Argument wrt) const {
   Jq.setZero();
-  pinocchio::dDifference(model(), x0.head(nq_), x1.head(nq_), Jq,
-                         wrt == Argument::first ? pinocchio::ARG0 : pinocchio::ARG1);
+  if (free_flyer_then_1dof_) {  // blockdiag(D, ∓I): ∂(q1 − q0) of a 1-dof joint is −1 or +1
+    Jq.diagonal().tail(nv_ - 6).setConstant(wrt == Argument::first ? -1. : 1.);
+    kSE3.dDifference(x0.head<7>(), x1.head<7>(), Jq.topLeftCorner<6, 6>(), argument(wrt));
+    return;
+  }
+  pinocchio::dDifference(model(), x0.head(nq_), x1.head(nq_), Jq, argument(wrt));
 }
 
 // ---------------------------------------------------------------- Actuation

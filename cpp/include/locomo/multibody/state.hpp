@@ -29,6 +29,9 @@ class StateMultibody : public State {
  private:
   std::shared_ptr<Robot> robot_;
   int dense_jacobian_block_ = 0;
+  // The common legged-robot layout, whose ⊕, ⊖ and Jacobians skip Pinocchio's per-joint dispatch: a
+  // free-flyer root and 1-dof joints (unit Jacobian blocks), all of them on R (plain sums, differences).
+  bool free_flyer_then_1dof_ = false, free_flyer_then_vector_ = false;
 };
 
 /// Actuation τ = S u, S constant (nv × nu): a floating base leaves the 6 root coordinates unactuated,
