@@ -220,7 +220,9 @@ StateMultibody::StateMultibody(std::shared_ptr<Robot> robot)
 
 namespace {
 const pinocchio::SpecialEuclideanOperationTpl<3, double> kSE3;  // the free-flyer's Lie group
-pinocchio::ArgumentPosition argument(Argument wrt) { return wrt == Argument::first ? pinocchio::ARG0 : pinocchio::ARG1; }
+pinocchio::ArgumentPosition argument(Argument wrt) {
+  return wrt == Argument::first ? pinocchio::ARG0 : pinocchio::ARG1;
+}
 }  // namespace
 
 VectorXd StateMultibody::zero() const {
