@@ -479,18 +479,10 @@ bool SolverDDP::pipelinedBackwardPass() {
   };
   bool ok = true;
   double riccati_time = 0., wall_time = 0.;
-  if (problem_->nthreads() == 1) {
+  {
     ScopedTimer wall(wall_time);
     startBackwardPass();
-    for (long t = T - 1; t >= 0; --t) {
-      models[std::size_t(t)]->calcDiff(*datas[std::size_t(t)], xs_[std::size_t(t)], us_[std::size_t(t)]);
-      if (!ok) continue;  // every node gets its derivatives, also after a failed step
-      ScopedTimer timer(riccati_time);
-      ok = riccatiStep(t, false);
-    }
-  } else {
-    ScopedTimer wall(wall_time);
-    startBackwardPass();
+    // on one thread this differentiates each node right before its Riccati step
 #pragma omp parallel num_threads(problem_->nthreads())
     {
       if (omp_get_thread_num() == 0) {
