@@ -84,6 +84,7 @@ void bind_core(nb::module_& m) {
       .def_ro("Arr", &ActivationData::Arr);
   nb::class_<Activation>(m, "Activation")
       .def_prop_ro("nr", &Activation::nr)
+      .def_prop_ro("nonnegative", &Activation::nonnegative, "a(r) ≥ 0 for every r")
       .def("createData", &Activation::createData)
       .def("calc", [](const Activation& a, ActivationData& d, const VecRef& r) {
         check_size("r", r.size(), a.nr());
@@ -150,6 +151,7 @@ void bind_core(nb::module_& m) {
       .def("__getitem__", &CostSum::get, nb::rv_policy::copy)
       .def("__len__", [](const CostSum& c) { return c.terms().size(); })
       .def_prop_ro("names", &CostSum::names)
+      .def_prop_ro("nonnegative", &CostSum::nonnegative, "every term ≥ 0, so the sum is")
       .def_prop_ro("nu", &CostSum::nu)
       .def_prop_ro("state", &CostSum::state)
       .def("term_cost", &CostSum::term_cost, "data"_a, "name"_a);
@@ -176,6 +178,8 @@ void bind_core(nb::module_& m) {
       .def_prop_ro("nu", &ActionModel::nu)
       .def_prop_ro("ng", &ActionModel::ng)
       .def_prop_ro("nh", &ActionModel::nh)
+      .def_prop_ro("nonnegative_cost", &ActionModel::nonnegative_cost,
+                   "the node's cost is ≥ 0 everywhere (lets the line search stop a trial early)")
       .def("createData", &ActionModel::createData)
       .def("calc", [](const ActionModel& a, ActionData& d, const VecRef& x, std::optional<VectorXd> u) {
         check_data(a, d);
@@ -234,6 +238,7 @@ void bind_core(nb::module_& m) {
       .def_prop_ro("state", &DifferentialActionModel::state)
       .def_prop_ro("nu", &DifferentialActionModel::nu)
       .def_prop_ro("costs", &DifferentialActionModel::costs)
+      .def_prop_ro("nonnegative_cost", &DifferentialActionModel::nonnegative_cost)
       .def("createData", &DifferentialActionModel::createData)
       .def("calc", [](const DifferentialActionModel& a, DifferentialActionData& d, const VecRef& x,
                       std::optional<VectorXd> u) {
@@ -348,8 +353,10 @@ void bind_core(nb::module_& m) {
         d["backward"] = t.backward;
         d["forward"] = t.forward;
         d["forward_passes"] = t.forward_passes;
+        d["forward_nodes"] = t.forward_nodes;
         return d;
-      }, "wall time (s) per phase of the last solve: calc, calc_diff, backward, forward, and the number of forward passes")
+      }, "wall time (s) per phase of the last solve: calc, calc_diff, backward, forward; the number of forward "
+         "passes and of the running nodes they evaluated (a trial whose cost so far rules it out stops early)")
       .def_prop_ro("status", [](const Solver& s) { return std::string(to_string(s.status())); })
       .def_prop_ro("status_message", &Solver::status_message)
       .def("set_callbacks", &Solver::set_callbacks, "callbacks"_a)
@@ -368,6 +375,9 @@ void bind_core(nb::module_& m) {
       .def_rw("alphas", &SolverDDP::alphas)
       .def_rw("use_structure", &SolverDDP::use_structure,
               "structured Riccati products for Euler nodes of (q, v) states (same result, fewer flops)")
+      .def_rw("stop_rejected_trials", &SolverDDP::stop_rejected_trials,
+              "when every node's cost is ≥ 0, stop a line-search trial once its cost so far exceeds what the "
+              "step may cost to be accepted (same result, fewer node evaluations)")
       .def_rw("th_acceptstep", &SolverDDP::th_acceptstep);
   nb::class_<SolverFDDP, SolverDDP>(m, "SolverFDDP").def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a);
   nb::class_<SolverBoxDDP, SolverDDP>(m, "SolverBoxDDP").def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a);

@@ -210,6 +210,45 @@ def test_failed_pipelined_backward_pass_retries_like_serial():
     np.testing.assert_allclose(stack(b.xs), stack(a.xs), rtol=1e-12, atol=1e-12)
 
 
+def test_line_search_stops_rejected_trials_early():
+    """With nonnegative node costs (every CostSum-based model), a trial whose cost so far already reaches
+    what the step may cost stops there: the same iterates from fewer node evaluations (the jump rejects
+    a third of its trials)."""
+    from locomo import scenarios
+
+    sc = scenarios.build("anymal_jump")
+    assert all(m.nonnegative_cost for m in sc.problem.running_models) and sc.problem.terminal_model.nonnegative_cost
+    T = len(sc.problem.running_models)
+
+    def solve(early):
+        solver = locomo.SolverFDDP(sc.problem)
+        solver.stop_rejected_trials = early
+        solver.solve(sc.init_xs, sc.init_us, 100)
+        return solver, solver.timings
+
+    (a, ta), (b, tb) = solve(True), solve(False)
+    assert a.status == b.status == "converged"
+    assert a.iter == b.iter and ta["forward_passes"] == tb["forward_passes"] > a.iter
+    assert tb["forward_nodes"] <= tb["forward_passes"] * T  # (a non-finite trial stops anyway)
+    assert ta["forward_nodes"] < 0.9 * tb["forward_nodes"]
+    assert a.cost == pytest.approx(b.cost, rel=1e-10)
+    np.testing.assert_allclose(stack(a.xs), stack(b.xs), rtol=0, atol=1e-6)
+
+
+def test_nonnegative_cost_flags():
+    """Only models whose cost is known to be ≥ 0 let the line search stop early: an LQR node (linear cost
+    terms) does not, and every one of its trials runs to the end."""
+    assert not locomo.ActionModelLQR.random(4, 2).nonnegative_cost
+    assert locomo.ActionModelUnicycle().nonnegative_cost
+    assert cartpole_problem(T=2).running_models[0].nonnegative_cost
+    assert locomo.ActivationSmoothAbs(3).nonnegative and locomo.ActivationQuadratic(3).nonnegative
+    problem = lqr_problem(T=10)
+    solver = locomo.SolverFDDP(problem)
+    solver.solve(max_iter=5)
+    t = solver.timings
+    assert t["forward_passes"] > 0 and t["forward_nodes"] == t["forward_passes"] * 10
+
+
 def test_logger_and_verbose(capfd):
     solver = locomo.SolverFDDP(unicycle_problem())
     logger = locomo.CallbackLogger()

@@ -198,6 +198,12 @@ CostSum::CostSum(std::shared_ptr<State> state, int nu) : state_(std::move(state)
   if (nu < 0) throw std::invalid_argument("CostSum: nu must be ≥ 0");
 }
 
+bool CostSum::nonnegative() const {
+  for (const auto& t : terms_)
+    if (!t.activation->nonnegative()) return false;
+  return true;
+}
+
 void CostSum::add(const std::string& name, std::shared_ptr<Residual> residual, double weight,
                   std::shared_ptr<Activation> activation, bool active) {
   if (has(name)) throw std::invalid_argument("cost '" + name + "' already exists");

@@ -598,7 +598,7 @@ void SolverDDP::expectedImprovement() {
   grad_ = std::abs(d1_);
 }
 
-double SolverDDP::forwardPass(double alpha) {
+double SolverDDP::forwardPass(double alpha, double cost_limit) {
   ScopedTimer timer(timings_.forward);
   ++timings_.forward_passes;
   const std::size_t T = problem_->T();
@@ -622,9 +622,11 @@ double SolverDDP::forwardPass(double alpha) {
     us_try_[t].noalias() += K_[t] * dx_[t];
     clampControl(t, us_try_[t]);
     models[t]->calc(*datas[t], xs_try_[t], us_try_[t]);
+    ++timings_.forward_nodes;
     cost += datas[t]->cost;
     xnext_ = datas[t]->xnext;
-    if (!std::isfinite(cost) || !all_finite(xnext_)) return std::numeric_limits<double>::infinity();
+    if (!std::isfinite(cost) || !all_finite(xnext_) || (early_stop_ && cost >= cost_limit))
+      return std::numeric_limits<double>::infinity();
   }
   const auto& tstate = *problem_->terminal_model()->state();
   if (close_all) {
@@ -649,6 +651,8 @@ bool SolverDDP::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
     is_feasible_ = true;
   }
   for (std::size_t t = 0; t < problem_->T(); ++t) clampControl(t, us_[t]);
+  early_stop_ = stop_rejected_trials && problem_->terminal_model()->nonnegative_cost();
+  for (const auto& m : problem_->running_models()) early_stop_ = early_stop_ && m->nonnegative_cost();
   reg_ = init_reg < 0. ? reg_min : std::max(init_reg, reg_min);
   timings_ = SolverTimings();
   iter_ = 0;
@@ -681,13 +685,18 @@ bool SolverDDP::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
     }
     bool accepted = false;
     for (double alpha : alphas) {
-      cost_try_ = forwardPass(alpha);
-      if (!std::isfinite(cost_try_)) continue;
-      const double dV = cost_ - cost_try_;
+      // accepted iff cost_try < cost_limit: a small enough gradient takes any finite cost; a step
+      // that does not descend is taken only from an infeasible start, up to th_acceptnegstep · ΔJ
       const double dVexp = -alpha * (d1_ + 0.5 * alpha * d2_);
       const bool descent = dVexp >= 0.;
-      if ((descent && (std::abs(d1_) < th_grad || dV > th_acceptstep * dVexp)) ||
-          (!descent && !is_feasible_ && dV > th_acceptnegstep * dVexp)) {
+      double cost_limit = -std::numeric_limits<double>::infinity();
+      if (descent)
+        cost_limit = std::abs(d1_) < th_grad ? std::numeric_limits<double>::infinity()
+                                              : cost_ - th_acceptstep * dVexp;
+      else if (!is_feasible_)
+        cost_limit = cost_ - th_acceptnegstep * dVexp;
+      cost_try_ = forwardPass(alpha, cost_limit);
+      if (cost_try_ < cost_limit) {
         step_ = alpha;
         accepted = true;
         break;

@@ -36,6 +36,9 @@ class ActionModel {
   virtual void calc(ActionData& data, const VecRef& x) const = 0;
   virtual void calcDiff(ActionData& data, const VecRef& x) const = 0;
   virtual std::shared_ptr<ActionData> createData() const { return std::make_shared<ActionData>(*this); }
+  /// ℓ(x, u) ≥ 0 and ℓ_N(x) ≥ 0 everywhere (a model must opt in). With every node nonnegative, the
+  /// line search drops a trial as soon as its cost so far rules it out.
+  virtual bool nonnegative_cost() const { return false; }
 
   /// Controls that keep x still (xnext = x); default: Gauss–Newton on ‖f(x, u) ⊖ x‖² from u = 0.
   virtual void quasiStatic(ActionData& data, VecOut u, const VecRef& x, int max_iter = 10,
@@ -89,6 +92,8 @@ class DifferentialActionModel {
 
   const std::shared_ptr<State>& state() const { return state_; }
   const std::shared_ptr<CostSum>& costs() const { return costs_; }
+  /// The cost is the CostSum's alone.
+  bool nonnegative_cost() const { return !costs_ || costs_->nonnegative(); }
   int nu() const { return nu_; }
   void set_control_bounds(const VecRef& lb, const VecRef& ub);
   const VectorXd& u_lb() const { return u_lb_; }

@@ -20,6 +20,8 @@ class Activation {
   int nr() const { return nr_; }
   /// Arr is diagonal for every activation that says so: costs then skip the dense product.
   virtual bool diagonal_hessian() const { return true; }
+  /// a(r) ≥ 0 for every r (all of locomo's activations; a subclass must opt in).
+  virtual bool nonnegative() const { return false; }
   virtual void calc(ActivationData& data, const VecRef& r) const = 0;
   virtual void calcDiff(ActivationData& data, const VecRef& r) const = 0;
   std::shared_ptr<ActivationData> createData() const { return std::make_shared<ActivationData>(nr_); }
@@ -31,6 +33,7 @@ class Activation {
 /// a = ½‖r‖²
 class ActivationQuadratic : public Activation {
  public:
+  bool nonnegative() const override { return true; }
   explicit ActivationQuadratic(int nr);
   void calc(ActivationData& data, const VecRef& r) const override;
   void calcDiff(ActivationData& data, const VecRef& r) const override;
@@ -39,6 +42,7 @@ class ActivationQuadratic : public Activation {
 /// a = ½ Σ wᵢ rᵢ², w ≥ 0
 class ActivationWeightedQuadratic : public Activation {
  public:
+  bool nonnegative() const override { return true; }
   explicit ActivationWeightedQuadratic(const VecRef& weights);
   const VectorXd& weights() const { return weights_; }
   void calc(ActivationData& data, const VecRef& r) const override;
@@ -51,6 +55,7 @@ class ActivationWeightedQuadratic : public Activation {
 /// a = ½‖min(r − lb, 0)‖² + ½‖max(r − ub, 0)‖²: zero inside [lb, ub], quadratic outside.
 class ActivationQuadraticBarrier : public Activation {
  public:
+  bool nonnegative() const override { return true; }
   ActivationQuadraticBarrier(const VecRef& lb, const VecRef& ub);
   const VectorXd& lb() const { return lb_; }
   const VectorXd& ub() const { return ub_; }
@@ -64,6 +69,7 @@ class ActivationQuadraticBarrier : public Activation {
 /// Weighted quadratic barrier: a = ½ Σ wᵢ (violation of [lbᵢ, ubᵢ])².
 class ActivationWeightedQuadraticBarrier : public Activation {
  public:
+  bool nonnegative() const override { return true; }
   ActivationWeightedQuadraticBarrier(const VecRef& lb, const VecRef& ub, const VecRef& weights);
   void calc(ActivationData& data, const VecRef& r) const override;
   void calcDiff(ActivationData& data, const VecRef& r) const override;
@@ -75,6 +81,7 @@ class ActivationWeightedQuadraticBarrier : public Activation {
 /// Smooth abs: a = sqrt(eps + ‖r‖²), a smooth 2-norm (eps = 1 by default).
 class ActivationSmoothAbs : public Activation {
  public:
+  bool nonnegative() const override { return true; }
   explicit ActivationSmoothAbs(int nr, double eps = 1.);
   bool diagonal_hessian() const override { return false; }
   void calc(ActivationData& data, const VecRef& r) const override;

@@ -62,6 +62,8 @@ class CostSum {
 
   const std::shared_ptr<State>& state() const { return state_; }
   int nu() const { return nu_; }
+  /// Every term ≥ 0 (weights are ≥ 0; the activations say whether they are): the sum is ≥ 0.
+  bool nonnegative() const;
   /// Cost of one named term in data (after calc).
   double term_cost(const CostSumData& data, const std::string& name) const;
 

@@ -16,6 +16,8 @@ class IntegratedActionModel : public ActionModel {
   IntegratedActionModel(std::shared_ptr<DifferentialActionModel> differential, double dt);
   const std::shared_ptr<DifferentialActionModel>& differential() const { return differential_; }
   double dt() const { return dt_; }
+  /// Positive weights (dt, RK4's) of the differential model's costs.
+  bool nonnegative_cost() const override { return differential_->nonnegative_cost(); }
 
  protected:
   std::shared_ptr<DifferentialActionModel> differential_;

@@ -14,6 +14,7 @@ class ActionModelUnicycle : public ActionModel {
   void calcDiff(ActionData& data, const VecRef& x, const VecRef& u) const override;
   void calc(ActionData& data, const VecRef& x) const override;
   void calcDiff(ActionData& data, const VecRef& x) const override;
+  bool nonnegative_cost() const override { return true; }
   double dt() const { return dt_; }
 
  private:

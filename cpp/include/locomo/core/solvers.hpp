@@ -31,6 +31,7 @@ class Solver;
 struct SolverTimings {
   double calc = 0., calc_diff = 0., backward = 0., forward = 0.;
   int forward_passes = 0;
+  long forward_nodes = 0;  // running nodes the forward passes evaluated (a rejected trial may stop early)
 };
 
 /// Adds the wall time of its scope to a counter.
@@ -168,6 +169,7 @@ class SolverDDP : public Solver {
 
   std::vector<double> alphas;  // line-search step lengths, 1, ½, …, 2⁻⁹
   bool use_structure = true;   // Euler nodes of (q, v) states: structured Riccati products (eulerQFunction)
+  bool stop_rejected_trials = true;  // nonnegative node costs: a trial stops once its cost so far rules it out
   double th_acceptstep = 0.1, th_acceptnegstep = 2., th_stepdec = 0.5, th_stepinc = 0.01, th_grad = 1e-12;
 
  protected:
@@ -189,8 +191,10 @@ class SolverDDP : public Solver {
   bool riccatiStep(long t, bool allow_two_threads);
   /// Linear rollout of the direction → d1, d2, stop.
   void expectedImprovement();
-  /// Nonlinear rollout for step α into xs_try_, us_try_; returns the cost (inf if non-finite).
-  double forwardPass(double alpha);
+  /// Nonlinear rollout for step α into xs_try_, us_try_; returns the cost (inf if non-finite). With
+  /// nonnegative node costs, a rollout whose cost so far reaches cost_limit (where the step would be
+  /// rejected) stops there and returns inf: the nodes left can only add to it.
+  double forwardPass(double alpha, double cost_limit);
   void clampControl(std::size_t t, VecOut u) const;
 
   DDPOptions options_;
@@ -211,6 +215,7 @@ class SolverDDP : public Solver {
   VectorXd xnext_;
   double d1_ = 0., d2_ = 0., cost_try_ = 0.;
   bool data_current_ = false;  // problem datas hold calc at (xs_, us_)
+  bool early_stop_ = false;  // stop_rejected_trials and every node's cost ≥ 0 (checked per solve: costs can change)
   long pending_diff_ = -1;     // running nodes 0 … pending_diff_ still wait for their calcDiff
   std::unique_ptr<std::atomic<bool>[]> diff_ready_;  // per node, in pipelinedBackwardPass
 };

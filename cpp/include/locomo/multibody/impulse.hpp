@@ -75,6 +75,7 @@ class ActionModelImpulseFwdDynamics : public ActionModel {
   void calc(ActionData& data, const VecRef& x) const override;
   void calcDiff(ActionData& data, const VecRef& x) const override;
   std::shared_ptr<ActionData> createData() const override;
+  bool nonnegative_cost() const override { return !costs_ || costs_->nonnegative(); }
   /// Nothing to solve (nu = 0).
   void quasiStatic(ActionData& data, VecOut u, const VecRef& x, int max_iter = 10,
                    double tolerance = 1e-9) const override;
