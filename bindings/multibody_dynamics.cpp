@@ -186,10 +186,9 @@ void bind_multibody_dynamics(nb::module_& m) {
   nb::class_<DifferentialActionDataContactFwdDynamics, DifferentialActionData>(
       m, "DifferentialActionDataContactFwdDynamics")
       .def_ro("tau", &DifferentialActionDataContactFwdDynamics::tau)
-      .def_prop_ro("com",
-                   [](const DifferentialActionDataContactFwdDynamics& d) { return VectorXd(d.pinocchio.com[0]); })
-      .def_prop_ro("vcom", [](const DifferentialActionDataContactFwdDynamics& d) { return VectorXd(d.pinocchio.vcom[0]); })
-      .def_prop_ro("acom", [](const DifferentialActionDataContactFwdDynamics& d) { return VectorXd(d.pinocchio.acom[0]); },
+      .def_prop_ro("com", [](const DifferentialActionDataContactFwdDynamics& d) { return VectorXd(d.com); })
+      .def_prop_ro("vcom", [](const DifferentialActionDataContactFwdDynamics& d) { return VectorXd(d.vcom); })
+      .def_prop_ro("acom", [](const DifferentialActionDataContactFwdDynamics& d) { return VectorXd(d.acom); },
                    "CoM acceleration (from the joint accelerations left for the residuals)")
       .def_prop_ro("nc", [](const DifferentialActionDataContactFwdDynamics& d) { return d.kkt.nc; },
                    "Rows of the active contacts at the last calc")

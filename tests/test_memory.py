@@ -47,6 +47,6 @@ def run(enabled):
                     reason="needs Linux ≥ 6.1 with transparent huge pages on request (enabled = madvise)")
 def test_node_data_gets_huge_pages_on_request():
     (huge_on, cost_on), (huge_off, cost_off) = run(True), run(False)
-    assert huge_on >= 16 * 2048  # anymal_walk's 108 nodes hold ~70 MB
+    assert huge_on >= 8 * 2048  # anymal_walk's 108 nodes hold ~30 MB (~70 MB with a Pinocchio Data per node)
     assert huge_off == 0
     assert cost_on == pytest.approx(cost_off, rel=1e-12)

@@ -311,6 +311,58 @@ def test_shared_kinematics_for_the_residuals():
         np.testing.assert_allclose(data.com, pdata.com[0], atol=1e-10)
 
 
+def test_contact_nodes_of_one_robot_share_the_thread_data_safely():
+    """Contact nodes compute in their thread's Pinocchio data, which all nodes of the robot share: a
+    node's calcDiff after another node's calc gives the derivatives of calc and calcDiff in a row (also
+    for residuals that read the shared kinematics), and solves on two Python threads at once equal the
+    same solves one after the other."""
+    import threading
+
+    from locomo import scenarios
+
+    _, state, actuation = load("talos")
+    nu = actuation.nu
+
+    def node():
+        costs = costs_for(state, nu)
+        costs.add("foot", locomo.ResidualFramePlacement(state, feet("talos")[0], pin.SE3.Random().homogeneous, nu), 1.0)
+        costs.add("com", locomo.ResidualCoMPosition(state, np.random.randn(3), nu), 1.0)
+        contacts = talos_contacts(state, nu, (3.0, 1.0), "world_aligned")
+        return locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts, costs)
+
+    model, other = node(), node()
+    x, u = state.rand(), np.random.randn(nu)
+    ref = model.createData()
+    model.calc(ref, x, u)
+    model.calcDiff(ref, x, u)
+    data, other_data = model.createData(), other.createData()
+    model.calc(data, x, u)
+    other.calc(other_data, state.rand(), np.random.randn(nu))  # overwrites the thread's Pinocchio data
+    model.calcDiff(data, x, u)
+    for name in ("Fx", "Fu", "Lx", "Lu", "Lxx", "Lxu", "Luu"):
+        np.testing.assert_allclose(getattr(data, name), getattr(ref, name), rtol=1e-12, atol=1e-12, err_msg=name)
+    np.testing.assert_allclose(data.com, ref.com, rtol=0, atol=1e-14)
+
+    scs = [scenarios.build("anymal_trot", knots=6), scenarios.build("anymal_walk", knots=6)]
+
+    def solve(sc, out, i):
+        solver = locomo.SolverFDDP(sc.problem)
+        solver.solve(sc.init_xs, sc.init_us, 5)
+        out[i] = (solver.iter, solver.cost, np.concatenate(solver.xs))
+
+    serial, parallel = [None, None], [None, None]
+    for i, sc in enumerate(scs):
+        solve(sc, serial, i)
+    threads = [threading.Thread(target=solve, args=(sc, parallel, i)) for i, sc in enumerate(scs)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for (it_a, cost_a, xs_a), (it_b, cost_b, xs_b) in zip(serial, parallel):
+        assert it_a == it_b and cost_a == pytest.approx(cost_b, rel=1e-9)
+        np.testing.assert_allclose(xs_b, xs_a, rtol=0, atol=1e-6)
+
+
 @pytest.mark.parametrize("frame", ["local", "world_aligned"])
 @pytest.mark.parametrize("name", ["anymal", "talos"])
 def test_same_as_crocoddyl(name, frame):

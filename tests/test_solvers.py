@@ -89,8 +89,11 @@ def test_fddp_from_infeasible_warm_start_closes_gaps(make):
     problem = make()
     reference = locomo.SolverFDDP(problem)
     reference.solve(max_iter=400)
-    state = problem.running_models[0].state
-    xs = [problem.x0] + [state.rand() for _ in range(problem.T)]
+    # a fixed random start (state.rand() draws from the C library's global generator, which depends on
+    # the tests run before; from some of its starts the cart-pole needs more than 400 iterations)
+    rng = np.random.default_rng(3)
+    nx = problem.running_models[0].state.nx
+    xs = [problem.x0] + [rng.uniform(-1.0, 1.0, nx) for _ in range(problem.T)]
     solver = locomo.SolverFDDP(problem)
     logger = locomo.CallbackLogger()
     solver.set_callbacks([logger])

@@ -102,6 +102,14 @@ void remove_gravity_bias(const pinocchio::Model& model, pinocchio::Data& pin) {
   }
 }
 
+/// The node's copy of the CoM kinematics that calc left in the thread's Data.
+template <class NodeData>
+void keep_com(const pinocchio::Data& pin, NodeData& d) {
+  d.com = pin.com[0];
+  d.vcom = pin.vcom[0];
+  d.acom = pin.acom[0];
+}
+
 /// X ← (Jc M⁻¹ Jcᵀ + ρ I)⁻¹ X, with the factor of factorize_kkt.
 template <class Mat>
 void schur_solve_in_place(const ConstraintKKTData& k, Mat&& X) {
@@ -524,13 +532,13 @@ ConstraintKKTData::ConstraintKKTData(int nv, int nc_total, int ncols)
 
 DifferentialActionDataContactFwdDynamics::DifferentialActionDataContactFwdDynamics(
     const DifferentialActionModelContactFwdDynamics& m)
-    : DifferentialActionData(m), pinocchio(m.multibody_state()->model()), tau(VectorXd::Zero(m.state()->nv())),
+    : DifferentialActionData(m), com(Eigen::Vector3d::Zero()), vcom(com), acom(com), tau(VectorXd::Zero(m.state()->nv())),
       dtau_du(m.actuation()->selection()),
       kkt(m.state()->nv(), m.contacts()->nc_total(), m.state()->ndx() + m.nu() + m.contacts()->nc_total()),
       joint_dacc(m.multibody_state()->model().njoints, pinocchio::Motion::Zero()) {
   kkt.fext.assign(m.multibody_state()->model().njoints, pinocchio::Force::Zero());
   init_constraint_data(*m.contacts(), m.state()->ndx(), m.nu(), constraint_datas, contacts);
-  multibody.pinocchio = &pinocchio;
+  multibody.pinocchio = &m.multibody_state()->robot()->thread_data();  // (each calc points it to its thread's)
   multibody.tau = &tau;
   multibody.dtau_du = &dtau_du;
   multibody.contacts = &contacts;
@@ -565,7 +573,8 @@ DataCollector* DifferentialActionModelContactFwdDynamics::shared(DifferentialAct
 void DifferentialActionModelContactFwdDynamics::calcDynamics(DifferentialActionData& data, const VecRef& x,
                                                              const VecRef& u) const {
   auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
-  auto& pin = d.pinocchio;
+  auto& pin = mstate_->robot()->thread_data();
+  d.multibody.pinocchio = &pin;
   auto& k = d.kkt;
   const auto& model = mstate_->model();
   const int nq = mstate_->nq(), nv = mstate_->nv();
@@ -611,12 +620,15 @@ void DifferentialActionModelContactFwdDynamics::calcDynamics(DifferentialActionD
   // shared data for the residuals: kinematics at (q, v, a), frames, CoM
   add_joint_accelerations(model, pin, d.xout, d.joint_dacc);
   pinocchio::centerOfMass(model, pin, pinocchio::ACCELERATION, false);
+  keep_com(pin, d);
+  joint_forces(*contacts_, pin, k);  // λ as joint forces, with the frames of this calc
 }
 
 void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialActionData& data, const VecRef& x,
                                                                  const VecRef&) const {
   auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
-  auto& pin = d.pinocchio;
+  auto& pin = mstate_->robot()->thread_data();
+  d.multibody.pinocchio = &pin;
   auto& k = d.kkt;
   const auto& model = mstate_->model();
   const int nq = mstate_->nq(), nv = mstate_->nv(), ndx = mstate_->ndx();
@@ -624,9 +636,10 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
   const auto q = x.head(nq);
   const auto v = x.tail(nv);
 
-  // ∂/∂x of RNEA(q, v, a, fext = λ) = M a + b − Jcᵀ λ at fixed a, λ (Carpentier & Mansard 2018)
-  joint_forces(*contacts_, pin, k);
+  // ∂/∂x of RNEA(q, v, a, fext = λ) = M a + b − Jcᵀ λ at fixed a, λ (Carpentier & Mansard 2018); it
+  // also leaves the kinematics at (q, v, a) and the joint Jacobians for the residuals, with the frames
   pinocchio::computeRNEADerivatives(model, pin, q, v, d.xout, k.fext);
+  pinocchio::updateFramePlacements(model, pin);
   add_force_derivatives(*contacts_, d.constraint_datas, pin, k);
   int row = 0;
   const auto& entries = contacts_->entries();
@@ -680,13 +693,15 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
 
 void DifferentialActionModelContactFwdDynamics::calcTerminal(DifferentialActionData& data, const VecRef& x) const {
   auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
-  auto& pin = d.pinocchio;
+  auto& pin = mstate_->robot()->thread_data();
+  d.multibody.pinocchio = &pin;
   const auto& model = mstate_->model();
   d.xout.setZero();
   d.tau.setZero();
   pinocchio::forwardKinematics(model, pin, x.head(mstate_->nq()), x.tail(mstate_->nv()), d.xout);
   pinocchio::updateFramePlacements(model, pin);
   pinocchio::centerOfMass(model, pin, pinocchio::ACCELERATION, false);
+  keep_com(pin, d);
   for (auto& c : d.contacts) {
     c.force.setZero();
     c.dforce_dx.setZero();
@@ -697,7 +712,8 @@ void DifferentialActionModelContactFwdDynamics::calcTerminal(DifferentialActionD
 void DifferentialActionModelContactFwdDynamics::calcTerminalDiff(DifferentialActionData& data,
                                                                  const VecRef& x) const {
   auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
-  auto& pin = d.pinocchio;
+  auto& pin = mstate_->robot()->thread_data();
+  d.multibody.pinocchio = &pin;
   const auto& model = mstate_->model();
   const auto q = x.head(mstate_->nq());
   pinocchio::computeForwardKinematicsDerivatives(model, pin, q, x.tail(mstate_->nv()), d.xout);

@@ -1,6 +1,7 @@
 // Robot loading (URDF/SRDF parsers: the slowest headers to compile, kept in this one TU) and the
 // multibody state and actuation.
 #include <algorithm>
+#include <atomic>
 #include <fstream>
 #include <pinocchio/algorithm/center-of-mass.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
@@ -102,8 +103,25 @@ std::shared_ptr<Robot> Robot::fromURDF(const std::string& urdf, const std::strin
 }
 
 Robot::Robot(pinocchio::Model model, std::string name) : model_(std::move(model)), name_(std::move(name)) {
+  static std::atomic<std::uint64_t> robots_built{0};
+  id_ = ++robots_built;
   floating_base_ = model_.njoints > 1 && model_.joints[1].shortname() == "JointModelFreeFlyer";
   mass_ = pinocchio::computeTotalMass(model_);
+}
+
+pinocchio::Data& Robot::thread_data() const {
+  // a few robots per thread, most recently used first (a Data of a robot no longer used is dropped
+  // once kept_robots others have been used on this thread since)
+  constexpr std::size_t kept_robots = 8;
+  thread_local std::vector<std::pair<std::uint64_t, std::unique_ptr<pinocchio::Data>>> datas;
+  for (std::size_t i = 0; i < datas.size(); ++i) {
+    if (datas[i].first != id_) continue;
+    if (i > 0) std::rotate(datas.begin(), datas.begin() + long(i), datas.begin() + long(i) + 1);
+    return *datas.front().second;
+  }
+  if (datas.size() == kept_robots) datas.pop_back();
+  datas.emplace(datas.begin(), id_, std::make_unique<pinocchio::Data>(model_));
+  return *datas.front().second;
 }
 
 std::shared_ptr<Robot> Robot::reduced(const std::vector<std::string>& locked_joints, const VecRef& reference_q,

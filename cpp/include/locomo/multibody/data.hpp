@@ -8,6 +8,8 @@
 //                   computeForwardKinematicsDerivatives / computeRNEADerivatives (for frame velocity
 //                   derivatives), and Jcom (jacobianCenterOfMass).
 // A residual that needs more (e.g. centroidal momentum derivatives) computes it itself.
+// `pinocchio` is valid during the node's calc / calcDiff only: contact dynamics compute into the calling
+// thread's Data (Robot::thread_data), shared by all nodes that thread evaluates.
 #pragma once
 
 #include <vector>
@@ -31,7 +33,7 @@ struct ContactForceData {
 };
 
 struct DataCollectorMultibody : public DataCollector {
-  pinocchio::Data* pinocchio = nullptr;  // owned by the dynamics data
+  pinocchio::Data* pinocchio = nullptr;  // owned by the dynamics data or by the thread (see above)
   const VectorXd* tau = nullptr;         // joint torques τ = S u
   const MatrixXd* dtau_du = nullptr;     // S
   std::vector<ContactForceData>* contacts = nullptr;  // null without contacts

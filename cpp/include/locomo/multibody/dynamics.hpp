@@ -63,7 +63,7 @@ struct ConstraintKKTData {
   MatrixXd schur_factor_inv;   // L⁻¹ with S = L Lᵀ, so S⁻¹ = L⁻ᵀ L⁻¹
   MatrixXd SinvJc;             // S⁻¹ Jc
   MatrixXd dlambda;            // nc_total × ncols; the active rows through active_dlambda
-  std::vector<pinocchio::Force> fext;  // per joint (LOCAL)
+  std::vector<pinocchio::Force> fext;  // per joint (LOCAL): the contact forces λ of calc, for calcDiff
 
   /// The first rows × cols entries of a buffer as one contiguous matrix (leading dimension `rows`):
   /// products into it are single passes, where a block of the full-size buffer is written column by
@@ -78,7 +78,9 @@ class DifferentialActionModelContactFwdDynamics;
 
 struct DifferentialActionDataContactFwdDynamics : public DifferentialActionData {
   explicit DifferentialActionDataContactFwdDynamics(const DifferentialActionModelContactFwdDynamics& model);
-  pinocchio::Data pinocchio;
+  // The Pinocchio work happens in the calling thread's Data (Robot::thread_data), which the residuals
+  // read through `multibody` during calc / calcDiff; the node keeps only what outlives them.
+  Eigen::Vector3d com, vcom, acom;  // CoM position, velocity, acceleration at the last calc
   VectorXd tau;
   MatrixXd dtau_du;
   ConstraintKKTData kkt;

@@ -2,6 +2,7 @@
 // that fail with a clear message listing the closest names.
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <pinocchio/multibody/data.hpp>
 #include <pinocchio/multibody/model.hpp>
@@ -61,11 +62,17 @@ class Robot {
   /// Rotor inertia reflected at the joints (rotor inertia · gear ratio², from the SRDF rotor parameters).
   const VectorXd& armature() const { return model_.armature; }
 
+  /// A Pinocchio Data of this model owned by the calling thread. Contact dynamics nodes compute into it
+  /// (each calc and calcDiff recomputes what it needs from x and u), so one Data per thread stays in
+  /// cache from node to node, where one per node (~400 kB for ANYmal, little of it touched) would not.
+  pinocchio::Data& thread_data() const;
+
  private:
   pinocchio::Model model_;
   std::string name_;
   bool floating_base_;
   double mass_;
+  std::uint64_t id_;  // unique per robot built in this process: the key of thread_data
 };
 
 /// Close matches of `name` among `candidates` (edit distance), best first, for error messages.
