@@ -216,9 +216,9 @@ void bind_multibody_dynamics(nb::module_& m) {
 
   // ------------------------------------------------------------ impulse dynamics
   nb::class_<ActionDataImpulseFwdDynamics, ActionData>(m, "ActionDataImpulseFwdDynamics")
-      .def_prop_ro("com", [](const ActionDataImpulseFwdDynamics& d) { return VectorXd(d.pinocchio.com[0]); })
-      .def_prop_ro("vcom", [](const ActionDataImpulseFwdDynamics& d) { return VectorXd(d.pinocchio.vcom[0]); })
-      .def_prop_ro("acom", [](const ActionDataImpulseFwdDynamics& d) { return VectorXd(d.pinocchio.acom[0]); },
+      .def_prop_ro("com", [](const ActionDataImpulseFwdDynamics& d) { return VectorXd(d.com); })
+      .def_prop_ro("vcom", [](const ActionDataImpulseFwdDynamics& d) { return VectorXd(d.vcom); })
+      .def_prop_ro("acom", [](const ActionDataImpulseFwdDynamics& d) { return VectorXd(d.acom); },
                    "CoM acceleration (from the joint accelerations left for the residuals)")
       .def_prop_ro("nc", [](const ActionDataImpulseFwdDynamics& d) { return d.kkt.nc; })
       .def_prop_ro("Jc", [](const ActionDataImpulseFwdDynamics& d) { return active_jacobian(d.kkt); })

@@ -312,10 +312,10 @@ def test_shared_kinematics_for_the_residuals():
 
 
 def test_contact_nodes_of_one_robot_share_the_thread_data_safely():
-    """Contact nodes compute in their thread's Pinocchio data, which all nodes of the robot share: a
-    node's calcDiff after another node's calc gives the derivatives of calc and calcDiff in a row (also
-    for residuals that read the shared kinematics), and solves on two Python threads at once equal the
-    same solves one after the other."""
+    """Contact and impulse nodes compute in their thread's Pinocchio data, which all nodes of the robot
+    share: a node's calcDiff after another node's calc gives the derivatives of calc and calcDiff in a row
+    (also for residuals that read the shared kinematics), and solves on two Python threads at once equal
+    the same solves one after the other."""
     import threading
 
     from locomo import scenarios
@@ -342,6 +342,17 @@ def test_contact_nodes_of_one_robot_share_the_thread_data_safely():
     for name in ("Fx", "Fu", "Lx", "Lu", "Lxx", "Lxu", "Luu"):
         np.testing.assert_allclose(getattr(data, name), getattr(ref, name), rtol=1e-12, atol=1e-12, err_msg=name)
     np.testing.assert_allclose(data.com, ref.com, rtol=0, atol=1e-14)
+
+    impulse, _ = impulse_model("talos", restitution=0.3, frame="world_aligned")
+    x = state.rand()
+    ref, data = impulse.createData(), impulse.createData()
+    impulse.calc(ref, x)
+    impulse.calcDiff(ref, x)
+    impulse.calc(data, x)
+    model.calc(other_data, state.rand(), np.random.randn(nu))
+    impulse.calcDiff(data, x)
+    for name in ("Fx", "Lx", "Lxx"):
+        np.testing.assert_allclose(getattr(data, name), getattr(ref, name), rtol=1e-12, atol=1e-12, err_msg=name)
 
     scs = [scenarios.build("anymal_trot", knots=6), scenarios.build("anymal_walk", knots=6)]
 

@@ -532,8 +532,8 @@ ConstraintKKTData::ConstraintKKTData(int nv, int nc_total, int ncols)
 
 DifferentialActionDataContactFwdDynamics::DifferentialActionDataContactFwdDynamics(
     const DifferentialActionModelContactFwdDynamics& m)
-    : DifferentialActionData(m), com(Eigen::Vector3d::Zero()), vcom(com), acom(com), tau(VectorXd::Zero(m.state()->nv())),
-      dtau_du(m.actuation()->selection()),
+    : DifferentialActionData(m), com(Eigen::Vector3d::Zero()), vcom(com), acom(com),
+      tau(VectorXd::Zero(m.state()->nv())), dtau_du(m.actuation()->selection()),
       kkt(m.state()->nv(), m.contacts()->nc_total(), m.state()->ndx() + m.nu() + m.contacts()->nc_total()),
       joint_dacc(m.multibody_state()->model().njoints, pinocchio::Motion::Zero()) {
   kkt.fext.assign(m.multibody_state()->model().njoints, pinocchio::Force::Zero());
@@ -725,14 +725,14 @@ void DifferentialActionModelContactFwdDynamics::calcTerminalDiff(DifferentialAct
 
 // ---------------------------------------------------------------- impulse dynamics
 ActionDataImpulseFwdDynamics::ActionDataImpulseFwdDynamics(const ActionModelImpulseFwdDynamics& m)
-    : ActionData(m), pinocchio(m.multibody_state()->model()),
+    : ActionData(m), com(Eigen::Vector3d::Zero()), vcom(com), acom(com),
       kkt(m.state()->nv(), m.impulses()->nc_total(), m.state()->ndx() + m.impulses()->nc_total()),
       zero_nv(VectorXd::Zero(m.state()->nv())),
       dv(VectorXd::Zero(m.state()->nv())), w(VectorXd::Zero(m.state()->nv())), tau(VectorXd::Zero(m.state()->nv())),
       dtau_du(MatrixXd::Zero(m.state()->nv(), 0)) {
   kkt.fext.assign(m.multibody_state()->model().njoints, pinocchio::Force::Zero());
   init_constraint_data(*m.impulses(), m.state()->ndx(), 0, constraint_datas, contacts);
-  multibody.pinocchio = &pinocchio;
+  multibody.pinocchio = &m.multibody_state()->robot()->thread_data();  // (each calc points it to its thread's)
   multibody.tau = &tau;
   multibody.dtau_du = &dtau_du;
   multibody.contacts = &contacts;
@@ -769,7 +769,8 @@ void ActionModelImpulseFwdDynamics::quasiStatic(ActionData&, VecOut, const VecRe
 }
 
 void ActionModelImpulseFwdDynamics::calcImpulse(ActionDataImpulseFwdDynamics& d, const VecRef& x) const {
-  auto& pin = d.pinocchio;
+  auto& pin = mstate_->robot()->thread_data();
+  d.multibody.pinocchio = &pin;
   auto& k = d.kkt;
   const auto& model = mstate_->model();
   const int nq = mstate_->nq(), nv = mstate_->nv();
@@ -780,6 +781,7 @@ void ActionModelImpulseFwdDynamics::calcImpulse(ActionDataImpulseFwdDynamics& d,
   pinocchio::forwardKinematics(model, pin, q, v, d.zero_nv);
   pinocchio::updateFramePlacements(model, pin);
   pinocchio::centerOfMass(model, pin, pinocchio::ACCELERATION, false);
+  keep_com(pin, d);
   int row = 0;
   const auto& entries = impulses_->entries();
   for (std::size_t i = 0; i < entries.size(); ++i) {
@@ -807,10 +809,12 @@ void ActionModelImpulseFwdDynamics::calcImpulse(ActionDataImpulseFwdDynamics& d,
     }
   }
   scatter_forces(*impulses_, k, d.contacts, false, mstate_->ndx(), 0);
+  joint_forces(*impulses_, pin, k);  // Λ as joint forces, with the frames of this calc
 }
 
 void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics& d, const VecRef& x) const {
-  auto& pin = d.pinocchio;
+  auto& pin = mstate_->robot()->thread_data();
+  d.multibody.pinocchio = &pin;
   auto& k = d.kkt;
   const auto& model = mstate_->model();
   const int nq = mstate_->nq(), nv = mstate_->nv();
@@ -823,6 +827,7 @@ void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics
   // ∂(Jc(q) w)/∂q with w = v⁺ + e v⁻ (velocity constraint at fixed v⁺, v⁻)
   d.w = vnext + e * v;
   pinocchio::computeForwardKinematicsDerivatives(model, pin, q, d.w, d.zero_nv);
+  pinocchio::updateFramePlacements(model, pin);
   int row = 0;
   const auto& entries = impulses_->entries();
   for (std::size_t i = 0; i < entries.size(); ++i) {
@@ -833,7 +838,6 @@ void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics
   }
   // ∂(M(q) Δv − Jcᵀ Λ)/∂q = ∂RNEA(q, 0, Δv, Λ)/∂q without gravity
   d.dv = vnext - v;
-  joint_forces(*impulses_, pin, k);
   pinocchio::computeRNEADerivatives(model_no_gravity_, pin, q, d.zero_nv, d.dv, k.fext);
   add_force_derivatives(*impulses_, d.constraint_datas, pin, k);
 

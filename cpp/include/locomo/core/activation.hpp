@@ -33,8 +33,8 @@ class Activation {
 /// a = ½‖r‖²
 class ActivationQuadratic : public Activation {
  public:
-  bool nonnegative() const override { return true; }
   explicit ActivationQuadratic(int nr);
+  bool nonnegative() const override { return true; }
   void calc(ActivationData& data, const VecRef& r) const override;
   void calcDiff(ActivationData& data, const VecRef& r) const override;
 };
@@ -42,8 +42,8 @@ class ActivationQuadratic : public Activation {
 /// a = ½ Σ wᵢ rᵢ², w ≥ 0
 class ActivationWeightedQuadratic : public Activation {
  public:
-  bool nonnegative() const override { return true; }
   explicit ActivationWeightedQuadratic(const VecRef& weights);
+  bool nonnegative() const override { return true; }
   const VectorXd& weights() const { return weights_; }
   void calc(ActivationData& data, const VecRef& r) const override;
   void calcDiff(ActivationData& data, const VecRef& r) const override;
@@ -55,8 +55,8 @@ class ActivationWeightedQuadratic : public Activation {
 /// a = ½‖min(r − lb, 0)‖² + ½‖max(r − ub, 0)‖²: zero inside [lb, ub], quadratic outside.
 class ActivationQuadraticBarrier : public Activation {
  public:
-  bool nonnegative() const override { return true; }
   ActivationQuadraticBarrier(const VecRef& lb, const VecRef& ub);
+  bool nonnegative() const override { return true; }
   const VectorXd& lb() const { return lb_; }
   const VectorXd& ub() const { return ub_; }
   void calc(ActivationData& data, const VecRef& r) const override;
@@ -69,8 +69,8 @@ class ActivationQuadraticBarrier : public Activation {
 /// Weighted quadratic barrier: a = ½ Σ wᵢ (violation of [lbᵢ, ubᵢ])².
 class ActivationWeightedQuadraticBarrier : public Activation {
  public:
-  bool nonnegative() const override { return true; }
   ActivationWeightedQuadraticBarrier(const VecRef& lb, const VecRef& ub, const VecRef& weights);
+  bool nonnegative() const override { return true; }
   void calc(ActivationData& data, const VecRef& r) const override;
   void calcDiff(ActivationData& data, const VecRef& r) const override;
 
@@ -81,8 +81,8 @@ class ActivationWeightedQuadraticBarrier : public Activation {
 /// Smooth abs: a = sqrt(eps + ‖r‖²), a smooth 2-norm (eps = 1 by default).
 class ActivationSmoothAbs : public Activation {
  public:
-  bool nonnegative() const override { return true; }
   explicit ActivationSmoothAbs(int nr, double eps = 1.);
+  bool nonnegative() const override { return true; }
   bool diagonal_hessian() const override { return false; }
   void calc(ActivationData& data, const VecRef& r) const override;
   void calcDiff(ActivationData& data, const VecRef& r) const override;

@@ -8,8 +8,9 @@
 //                   computeForwardKinematicsDerivatives / computeRNEADerivatives (for frame velocity
 //                   derivatives), and Jcom (jacobianCenterOfMass).
 // A residual that needs more (e.g. centroidal momentum derivatives) computes it itself.
-// `pinocchio` is valid during the node's calc / calcDiff only: contact dynamics compute into the calling
-// thread's Data (Robot::thread_data), shared by all nodes that thread evaluates.
+// `pinocchio` is valid during the node's calc / calcDiff only: contact and impulse dynamics compute into
+// the calling thread's Data (Robot::thread_data), shared by all nodes that thread evaluates. (Free
+// dynamics keep one per node: their calcDiff, computeABADerivatives, leaves calc's local velocities.)
 #pragma once
 
 #include <vector>

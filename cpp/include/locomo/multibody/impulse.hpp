@@ -54,7 +54,8 @@ class ActionModelImpulseFwdDynamics;
 
 struct ActionDataImpulseFwdDynamics : public ActionData {
   explicit ActionDataImpulseFwdDynamics(const ActionModelImpulseFwdDynamics& model);
-  pinocchio::Data pinocchio;
+  // Pinocchio work in the calling thread's Data (Robot::thread_data), as for contact dynamics
+  Eigen::Vector3d com, vcom, acom;  // CoM position, velocity, acceleration at the last calc
   ConstraintKKTData kkt;
   VectorXd zero_nv, dv, w;  // Δv = v⁺ − v⁻, w = v⁺ + e v⁻
   VectorXd tau;             // empty (nu = 0)

@@ -62,7 +62,7 @@ class Robot {
   /// Rotor inertia reflected at the joints (rotor inertia · gear ratio², from the SRDF rotor parameters).
   const VectorXd& armature() const { return model_.armature; }
 
-  /// A Pinocchio Data of this model owned by the calling thread. Contact dynamics nodes compute into it
+  /// A Pinocchio Data of this model owned by the calling thread. Contact and impulse nodes compute into it
   /// (each calc and calcDiff recomputes what it needs from x and u), so one Data per thread stays in
   /// cache from node to node, where one per node (~400 kB for ANYmal, little of it touched) would not.
   pinocchio::Data& thread_data() const;
