@@ -349,7 +349,7 @@ def test_contact_nodes_of_one_robot_share_the_thread_data_safely():
     impulse.calc(ref, x)
     impulse.calcDiff(ref, x)
     impulse.calc(data, x)
-    model.calc(other_data, state.rand(), np.random.randn(nu))
+    other.calc(other_data, state.rand(), np.random.randn(nu))  # overwrites the thread's Pinocchio data
     impulse.calcDiff(data, x)
     for name in ("Fx", "Lx", "Lxx"):
         np.testing.assert_allclose(getattr(data, name), getattr(ref, name), rtol=1e-12, atol=1e-12, err_msg=name)
