@@ -3,13 +3,15 @@
 Derivatives against central finite differences through the state manifold; the KKT solutions against
 Python Pinocchio's own forwardDynamics / impulseDynamics; physics sanity (momentum, standing still);
 bad input → ValueError."""
+import os
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
 import fd
 import locomo
-from robots_for_tests import feet, load, pinocchio_model
+from robots_for_tests import ROBOTS, feet, load, pinocchio_model, robots_dir
 
 FD_TOL = 1e-6  # observed max relative errors are 1e-10 … 3e-8
 
@@ -110,6 +112,27 @@ def test_contact_dynamics_derivatives(name, gains, inactive, frame):
     for integrated in (locomo.IntegratedActionModelEuler(model, 1e-2), locomo.IntegratedActionModelRK4(model, 1e-2)):
         errors = fd.check_action(integrated, x, u)
         assert max(errors.values()) < FD_TOL, (type(integrated).__name__, errors)
+
+
+@pytest.mark.parametrize("frame", ["local", "world_aligned"])
+def test_contact_dynamics_derivatives_fixed_base(frame):
+    """A fixed-base robot: the joint next to the universe is a revolute one (a world-aligned point
+    contact treats the root joint's columns apart)."""
+    urdf, srdf, _, _ = ROBOTS["anymal"]
+    robot = locomo.Robot.from_urdf(os.path.join(robots_dir(), urdf), floating_base=False)
+    state = locomo.StateMultibody(robot)
+    actuation = locomo.Actuation.full(state)
+    contacts = locomo.ContactSet(state, actuation.nu)
+    for f in ("LF_FOOT", "RH_FOOT"):
+        contacts.add(f, locomo.ContactModel3D(state, f, np.random.randn(3) * 0.3, (10.0, 3.0), actuation.nu,
+                                              reference_frame=frame))
+    model = locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts,
+                                                             costs_for(state, actuation.nu))
+    x, u = state.rand(), np.random.randn(actuation.nu)
+    errors = fd.check_differential(model, x, u)
+    assert max(errors.values()) < FD_TOL, errors
+    ex, eu = check_forces(model, state, x, u)
+    assert ex < FD_TOL and eu < FD_TOL, (ex, eu)
 
 
 def test_contact_switching_on_the_same_data():

@@ -335,17 +335,81 @@ void ContactModel3D::calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut J
   }
 }
 
-void ContactModel3D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const {
+namespace {
+/// Motion cross product m1 × m2 of 6-vectors [linear; angular].
+template <class A, class B>
+Eigen::Matrix<double, 6, 1> motion_cross(const A& m1, const B& m2) {
+  Eigen::Matrix<double, 6, 1> out;
+  out.head<3>() = m1.template tail<3>().cross(m2.template head<3>()) + m1.template head<3>().cross(m2.template tail<3>());
+  out.tail<3>() = m1.template tail<3>().cross(m2.template tail<3>());
+  return out;
+}
+}  // namespace
+
+void ContactModel3D::calcDiffWorldAligned(const pinocchio::Data& pin, MatOut da0_dx) const {
+  // p̈ = a_o + α × p + ω × ṗ, ṗ = v_o + ω × p, with (v_o, ω) = ov and (a_o, α) = oa the joint's spatial
+  // velocity and acceleration in the world frame. Along a support column J_j = (s_v, s_ω) (world):
+  // ∂p/∂q_j = J_p,j = s_v + s_ω × p (point Jacobian), ∂ov/∂v_j = J_j, and with Pinocchio's
+  // dVdq_j = ov_parent × J_j, dAdq_j = oa_parent × J_j + ov_parent × dVdq_j (gravity-free once
+  // computeRNEADerivatives returns) and dAdv_j = dJ_j + dVdq_j:
+  //   ∂ov/∂q_j = dVdq_j − ov × J_j,  ∂oa/∂q_j = dAdq_j − oa × J_j − ov × dVdq_j,  ∂oa/∂v_j = dAdv_j − ov × J_j.
   const auto& model = state_->model();
   const int nv = state_->nv();
-  // classical acceleration of the contact point, straight in the constraint's frame (for a world-aligned
-  // frame this is d²p/dt², whose derivative includes the frame's rotation)
+  const Eigen::Vector3d p = pin.oMf[frame_id_].translation();
+  const Eigen::Matrix<double, 6, 1> ov = pin.ov[joint_id_].toVector();
+  const Eigen::Matrix<double, 6, 1> oa = pin.oa[joint_id_].toVector();
+  const Eigen::Vector3d w = ov.tail<3>(), alpha = oa.tail<3>();
+  const Eigen::Vector3d pdot = ov.head<3>() + w.cross(p);
+  const Eigen::Vector3d pddot = oa.head<3>() + alpha.cross(p) + w.cross(pdot);
+  const double kp = gains_[0], kd = gains_[1];
+  da0_dx.setZero();
+  const auto set_columns = [&](int j, const Eigen::Vector3d& Jp, const Eigen::Vector3d& dpdot_q,
+                               const Eigen::Vector3d& dpddot_q, const Eigen::Vector3d& dpddot_v) {
+    // a0 = p̈ + kp (p − p_ref) + kd ṗ, and ∂ṗ/∂v_j = J_p,j
+    da0_dx.col(j) = dpddot_q + kd * dpdot_q + kp * Jp;
+    da0_dx.col(nv + j) = dpddot_v + kd * Jp;
+  };
+  // The root joint's columns (its parent is the universe: dVdq_j = dAdq_j = 0) move the whole tree
+  // rigidly: ∂ṗ/∂q_j = s_ω × ṗ, ∂p̈/∂q_j = s_ω × p̈; ∂oa/∂v_j = (ov_root − ov) × J_j, whose linear part at p
+  // is Δω × J_p,j + Δv_p × s_ω with Δ = ov_root − ov and Δv_p = Δv + Δω × p.
+  const pinocchio::JointIndex root = model.supports[joint_id_][1];
+  const int root_end = model.idx_vs[root] + model.nvs[root];
+  const Eigen::Matrix<double, 6, 1> delta = pin.ov[root].toVector() - ov;
+  const Eigen::Vector3d delta_w = delta.tail<3>(), delta_vp = delta.head<3>() + delta_w.cross(p);
+  for (int j = model.idx_vs[root]; j < root_end; ++j) {
+    const Eigen::Vector3d sw = pin.J.col(j).tail<3>();
+    const Eigen::Vector3d Jp = pin.J.col(j).head<3>() + sw.cross(p);
+    const Eigen::Vector3d dpddot_v = delta_w.cross(Jp) + delta_vp.cross(sw) + sw.cross(pdot) + w.cross(Jp);
+    set_columns(j, Jp, sw.cross(pdot), sw.cross(pddot), dpddot_v);
+  }
+  for (const ColumnRange& r : support_columns_)
+    for (int j = std::max(r.start, root_end); j < r.start + r.size; ++j) {
+      const Eigen::Matrix<double, 6, 1> Jj = pin.J.col(j), dVdq = pin.dVdq.col(j);
+      const Eigen::Vector3d Jp = Jj.head<3>() + Jj.tail<3>().cross(p);
+      const Eigen::Matrix<double, 6, 1> ov_x_J = motion_cross(ov, Jj);
+      const Eigen::Matrix<double, 6, 1> dv_q = dVdq - ov_x_J;
+      const Eigen::Matrix<double, 6, 1> da_q = pin.dAdq.col(j) - motion_cross(oa, Jj) - motion_cross(ov, dVdq);
+      const Eigen::Matrix<double, 6, 1> da_v = pin.dAdv.col(j) - ov_x_J;
+      // δṗ = δv_o + δω × p + ω × δp,  δp̈ = δa_o + δα × p + α × δp + δω × ṗ + ω × δṗ
+      const Eigen::Vector3d dpdot_q = dv_q.head<3>() + dv_q.tail<3>().cross(p) + w.cross(Jp);
+      const Eigen::Vector3d dpddot_q =
+          da_q.head<3>() + da_q.tail<3>().cross(p) + alpha.cross(Jp) + dv_q.tail<3>().cross(pdot) + w.cross(dpdot_q);
+      const Eigen::Vector3d dpddot_v = da_v.head<3>() + da_v.tail<3>().cross(p) + Jj.tail<3>().cross(pdot) + w.cross(Jp);
+      set_columns(j, Jp, dpdot_q, dpddot_q, dpddot_v);
+    }
+}
+
+void ContactModel3D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const {
+  if (reference_frame_ == pinocchio::LOCAL_WORLD_ALIGNED) return calcDiffWorldAligned(pin, da0_dx);
+  const auto& model = state_->model();
+  const int nv = state_->nv();
+  // LOCAL: Pinocchio's derivatives of the contact point's classical acceleration in the frame
   auto v_dq = d.v_dq.topRows<3>();
   auto a_dq = d.a_dq.topRows<3>();
   auto a_dv = d.a_dv.topRows<3>();
   auto J = d.a_da.topRows<3>();  // ∂a/∂(dv/dt) is the point Jacobian
   pinocchio::getPointClassicAccelerationDerivatives(model, pin, joint_id_, model.frames[frame_id_].placement,
-                                                    reference_frame_, v_dq, a_dq, a_dv, J);
+                                                    pinocchio::LOCAL, v_dq, a_dq, a_dv, J);
   auto dq = da0_dx.leftCols(nv);
   auto dv = da0_dx.rightCols(nv);
   if (gains_[1] != 0.) {
@@ -356,13 +420,9 @@ void ContactModel3D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatO
     dv = a_dv;
   }
   if (gains_[0] != 0.) {
-    if (reference_frame_ == pinocchio::LOCAL) {
-      // d(oRfᵀ (p − p_ref)) = Jlin dq + [oRfᵀ(p − p_ref)]× Jang dq
-      dq.noalias() += gains_[0] * d.fJf.topRows<3>();
-      dq.noalias() += gains_[0] * pinocchio::skew(d.dp_local) * d.fJf.bottomRows<3>();
-    } else {
-      dq.noalias() += gains_[0] * J;  // d(p − p_ref) = J dq
-    }
+    // d(oRfᵀ (p − p_ref)) = Jlin dq + [oRfᵀ(p − p_ref)]× Jang dq
+    dq.noalias() += gains_[0] * d.fJf.topRows<3>();
+    dq.noalias() += gains_[0] * pinocchio::skew(d.dp_local) * d.fJf.bottomRows<3>();
   }
 }
 

@@ -89,8 +89,8 @@ class ContactModel : public FrameConstraintModel {
   /// Jc (dimension × nv) and a0 = J̇c v + kp·error + kd·velocity. Needs forwardKinematics(q, v, 0),
   /// updateFramePlacements and the joint Jacobians in `pin`.
   virtual void calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc, VecOut a0) const = 0;
-  /// ∂(Jc a + a0)/∂x (dimension × ndx) at the actual acceleration a. Needs the kinematics of
-  /// computeRNEADerivatives(q, v, a) (or computeForwardKinematicsDerivatives) in `pin`.
+  /// ∂(Jc a + a0)/∂x (dimension × ndx) at the actual acceleration a. Needs the kinematics and the
+  /// kinematic derivatives (J, dVdq, dAdq, dAdv) of computeRNEADerivatives(q, v, a) in `pin`.
   virtual void calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const = 0;
 
  protected:
@@ -112,6 +112,9 @@ class ContactModel3D : public ContactModel {
   void calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const override;
 
  private:
+  /// calcDiff for a world-aligned contact, straight from the world-frame quantities of
+  /// computeRNEADerivatives (Pinocchio's point-acceleration derivatives work in the LOCAL frame).
+  void calcDiffWorldAligned(const pinocchio::Data& pin, MatOut da0_dx) const;
   Eigen::Vector3d reference_;
 };
 
