@@ -392,8 +392,11 @@ def test_contact_nodes_of_one_robot_share_the_thread_data_safely():
         t.start()
     for t in threads:
         t.join()
+    # Not bit for bit: two solves of one problem in a row already differ by up to ~1e-9 relative in cost
+    # after these 5 (unconverged) iterations, from rounding-level differences (~1e-18 in single node
+    # derivatives) that the iterations amplify; a data race gives errors of the size of the derivatives.
     for (it_a, cost_a, xs_a), (it_b, cost_b, xs_b) in zip(serial, parallel):
-        assert it_a == it_b and cost_a == pytest.approx(cost_b, rel=1e-9)
+        assert it_a == it_b and cost_a == pytest.approx(cost_b, rel=1e-7)
         np.testing.assert_allclose(xs_b, xs_a, rtol=0, atol=1e-6)
 
 

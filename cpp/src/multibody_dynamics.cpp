@@ -336,67 +336,92 @@ void ContactModel3D::calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut J
 }
 
 namespace {
+using Vector6d = Eigen::Matrix<double, 6, 1>;
 /// Motion cross product m1 × m2 of 6-vectors [linear; angular].
 template <class A, class B>
-Eigen::Matrix<double, 6, 1> motion_cross(const A& m1, const B& m2) {
-  Eigen::Matrix<double, 6, 1> out;
+Vector6d motion_cross(const A& m1, const B& m2) {
+  Vector6d out;
   out.head<3>() = m1.template tail<3>().cross(m2.template head<3>()) + m1.template head<3>().cross(m2.template tail<3>());
   out.tail<3>() = m1.template tail<3>().cross(m2.template tail<3>());
   return out;
 }
+/// ω × each 3-row half of a 6-vector (the rotation of both halves by δR = [ω]× R).
+Vector6d rotate_halves(const Eigen::Vector3d& w, const Vector6d& m) {
+  Vector6d out;
+  out.head<3>() = w.cross(m.head<3>());
+  out.tail<3>() = w.cross(m.tail<3>());
+  return out;
+}
 }  // namespace
 
-void ContactModel3D::calcDiffWorldAligned(const pinocchio::Data& pin, MatOut da0_dx) const {
-  // p̈ = a_o + α × p + ω × ṗ, ṗ = v_o + ω × p, with (v_o, ω) = ov and (a_o, α) = oa the joint's spatial
-  // velocity and acceleration in the world frame. Along a support column J_j = (s_v, s_ω) (world):
-  // ∂p/∂q_j = J_p,j = s_v + s_ω × p (point Jacobian), ∂ov/∂v_j = J_j, and with Pinocchio's
-  // dVdq_j = ov_parent × J_j, dAdq_j = oa_parent × J_j + ov_parent × dVdq_j (gravity-free once
-  // computeRNEADerivatives returns) and dAdv_j = dJ_j + dVdq_j:
-  //   ∂ov/∂q_j = dVdq_j − ov × J_j,  ∂oa/∂q_j = dAdq_j − oa × J_j − ov × dVdq_j,  ∂oa/∂v_j = dAdv_j − ov × J_j.
+/// One support column j of the frame's joint: J̃_j = (J_p,j, s_ω) (its world column taken at p, the
+/// point Jacobian), and the derivatives of ṽ = (ṗ, ω), ã = (a_o + α × p, α) along q_j (at the moving
+/// point: they include α × ∂p and ω × ∂p) and of ã along v_j (∂ṽ/∂v_j = J̃_j).
+struct FrameConstraintModel::PointMotionColumn {
+  Vector6d J, dv_dq, da_dq, da_dv;
+};
+
+template <class F>
+void FrameConstraintModel::for_each_point_motion_column(const pinocchio::Data& pin, F&& f) const {
+  // (v_o, ω) = ov, (a_o, α) = oa: the joint's spatial velocity and acceleration in the world frame.
+  // Along a support column J_j = (s_v, s_ω) (world): ∂p/∂q_j = J_p,j = s_v + s_ω × p, ∂ov/∂v_j = J_j, and
+  // with Pinocchio's dVdq_j = ov_parent × J_j, dAdq_j = oa_parent × J_j + ov_parent × dVdq_j
+  // (gravity-free once computeRNEADerivatives returns) and dAdv_j = dJ_j + dVdq_j:
+  //   ∂ov/∂q_j = dVdq_j − ov × J_j,  ∂oa/∂q_j = dAdq_j − oa × J_j − ov × dVdq_j,  ∂oa/∂v_j = dAdv_j − ov × J_j;
+  // a motion m at the origin is (m_v + m_ω × p, m_ω) at p.
   const auto& model = state_->model();
-  const int nv = state_->nv();
   const Eigen::Vector3d p = pin.oMf[frame_id_].translation();
-  const Eigen::Matrix<double, 6, 1> ov = pin.ov[joint_id_].toVector();
-  const Eigen::Matrix<double, 6, 1> oa = pin.oa[joint_id_].toVector();
+  const Vector6d ov = pin.ov[joint_id_].toVector(), oa = pin.oa[joint_id_].toVector();
   const Eigen::Vector3d w = ov.tail<3>(), alpha = oa.tail<3>();
-  const Eigen::Vector3d pdot = ov.head<3>() + w.cross(p);
-  const Eigen::Vector3d pddot = oa.head<3>() + alpha.cross(p) + w.cross(pdot);
-  const double kp = gains_[0], kd = gains_[1];
-  da0_dx.setZero();
-  const auto set_columns = [&](int j, const Eigen::Vector3d& Jp, const Eigen::Vector3d& dpdot_q,
-                               const Eigen::Vector3d& dpddot_q, const Eigen::Vector3d& dpddot_v) {
-    // a0 = p̈ + kp (p − p_ref) + kd ṗ, and ∂ṗ/∂v_j = J_p,j
-    da0_dx.col(j) = dpddot_q + kd * dpdot_q + kp * Jp;
-    da0_dx.col(nv + j) = dpddot_v + kd * Jp;
-  };
+  Vector6d v_at_p = ov, a_at_p = oa;
+  v_at_p.head<3>() += w.cross(p);
+  a_at_p.head<3>() += alpha.cross(p);
+  PointMotionColumn c;
   // The root joint's columns (its parent is the universe: dVdq_j = dAdq_j = 0) move the whole tree
-  // rigidly: ∂ṗ/∂q_j = s_ω × ṗ, ∂p̈/∂q_j = s_ω × p̈; ∂oa/∂v_j = (ov_root − ov) × J_j, whose linear part at p
-  // is Δω × J_p,j + Δv_p × s_ω with Δ = ov_root − ov and Δv_p = Δv + Δω × p.
+  // rigidly: ∂ṽ/∂q_j = s_ω × ṽ, ∂ã/∂q_j = s_ω × ã (per half); ∂oa/∂v_j = Δ × J_j with Δ = ov_root − ov.
   const pinocchio::JointIndex root = model.supports[joint_id_][1];
   const int root_end = model.idx_vs[root] + model.nvs[root];
-  const Eigen::Matrix<double, 6, 1> delta = pin.ov[root].toVector() - ov;
-  const Eigen::Vector3d delta_w = delta.tail<3>(), delta_vp = delta.head<3>() + delta_w.cross(p);
+  Vector6d delta = pin.ov[root].toVector() - ov;
+  delta.head<3>() += delta.tail<3>().cross(p);
   for (int j = model.idx_vs[root]; j < root_end; ++j) {
     const Eigen::Vector3d sw = pin.J.col(j).tail<3>();
-    const Eigen::Vector3d Jp = pin.J.col(j).head<3>() + sw.cross(p);
-    const Eigen::Vector3d dpddot_v = delta_w.cross(Jp) + delta_vp.cross(sw) + sw.cross(pdot) + w.cross(Jp);
-    set_columns(j, Jp, sw.cross(pdot), sw.cross(pddot), dpddot_v);
+    c.J << pin.J.col(j).head<3>() + sw.cross(p), sw;
+    c.dv_dq = rotate_halves(sw, v_at_p);
+    c.da_dq = rotate_halves(sw, a_at_p);
+    c.da_dv = motion_cross(delta, c.J);
+    f(j, c);
   }
   for (const ColumnRange& r : support_columns_)
     for (int j = std::max(r.start, root_end); j < r.start + r.size; ++j) {
-      const Eigen::Matrix<double, 6, 1> Jj = pin.J.col(j), dVdq = pin.dVdq.col(j);
-      const Eigen::Vector3d Jp = Jj.head<3>() + Jj.tail<3>().cross(p);
-      const Eigen::Matrix<double, 6, 1> ov_x_J = motion_cross(ov, Jj);
-      const Eigen::Matrix<double, 6, 1> dv_q = dVdq - ov_x_J;
-      const Eigen::Matrix<double, 6, 1> da_q = pin.dAdq.col(j) - motion_cross(oa, Jj) - motion_cross(ov, dVdq);
-      const Eigen::Matrix<double, 6, 1> da_v = pin.dAdv.col(j) - ov_x_J;
-      // δṗ = δv_o + δω × p + ω × δp,  δp̈ = δa_o + δα × p + α × δp + δω × ṗ + ω × δṗ
-      const Eigen::Vector3d dpdot_q = dv_q.head<3>() + dv_q.tail<3>().cross(p) + w.cross(Jp);
-      const Eigen::Vector3d dpddot_q =
-          da_q.head<3>() + da_q.tail<3>().cross(p) + alpha.cross(Jp) + dv_q.tail<3>().cross(pdot) + w.cross(dpdot_q);
-      const Eigen::Vector3d dpddot_v = da_v.head<3>() + da_v.tail<3>().cross(p) + Jj.tail<3>().cross(pdot) + w.cross(Jp);
-      set_columns(j, Jp, dpdot_q, dpddot_q, dpddot_v);
+      const Vector6d Jj = pin.J.col(j), dVdq = pin.dVdq.col(j);
+      const Vector6d ov_x_J = motion_cross(ov, Jj);
+      c.J << Jj.head<3>() + Jj.tail<3>().cross(p), Jj.tail<3>();
+      c.dv_dq = dVdq - ov_x_J;
+      c.da_dq = pin.dAdq.col(j) - motion_cross(oa, Jj) - motion_cross(ov, dVdq);
+      c.da_dv = pin.dAdv.col(j) - ov_x_J;
+      c.dv_dq.head<3>() += c.dv_dq.tail<3>().cross(p) + w.cross(c.J.head<3>());
+      c.da_dq.head<3>() += c.da_dq.tail<3>().cross(p) + alpha.cross(c.J.head<3>());
+      c.da_dv.head<3>() += c.da_dv.tail<3>().cross(p);
+      f(j, c);
     }
+}
+
+void ContactModel3D::calcDiffWorldAligned(const pinocchio::Data& pin, MatOut da0_dx) const {
+  // a0 = p̈ + kp (p − p_ref) + kd ṗ with p̈ = ã_lin + ω × ṗ:
+  //   ∂p̈ = ∂ã_lin + ∂ω × ṗ + ω × ∂ṗ,  ∂ṗ/∂v = ∂p/∂q = J_p
+  const int nv = state_->nv();
+  const Eigen::Vector3d w = pin.ov[joint_id_].angular();
+  const Eigen::Vector3d pdot = pin.ov[joint_id_].linear() + w.cross(pin.oMf[frame_id_].translation());
+  const double kp = gains_[0], kd = gains_[1];
+  da0_dx.setZero();
+  for_each_point_motion_column(pin, [&](int j, const PointMotionColumn& c) {
+    const auto Jp = c.J.head<3>();
+    const auto dpdot_q = c.dv_dq.head<3>();
+    const Eigen::Vector3d dpddot_q = c.da_dq.head<3>() + c.dv_dq.tail<3>().cross(pdot) + w.cross(dpdot_q);
+    const Eigen::Vector3d dpddot_v = c.da_dv.head<3>() + c.J.tail<3>().cross(pdot) + w.cross(Jp);
+    da0_dx.col(j) = dpddot_q + kd * dpdot_q + kp * Jp;
+    da0_dx.col(nv + j) = dpddot_v + kd * Jp;
+  });
 }
 
 void ContactModel3D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const {
@@ -464,14 +489,13 @@ void ContactModel6D::calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut J
 }
 
 void ContactModel6D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const {
+  if (reference_frame_ == pinocchio::LOCAL_WORLD_ALIGNED) return calcDiffWorldAligned(d, pin, da0_dx);
   const auto& model = state_->model();
   const int nv = state_->nv();
-  const bool local = reference_frame_ == pinocchio::LOCAL;
   pinocchio::getFrameAccelerationDerivatives(model, pin, frame_id_, pinocchio::LOCAL, d.v_dq, d.a_dq, d.a_dv,
                                              d.a_da);
-  MatOut out = local ? da0_dx : MatOut(d.dlocal_dx);
-  auto dq = out.leftCols(nv);
-  auto dv = out.rightCols(nv);
+  auto dq = da0_dx.leftCols(nv);
+  auto dv = da0_dx.rightCols(nv);
   dq = d.a_dq;
   dv = d.a_dv;
   if (gains_[0] != 0.) {
@@ -483,13 +507,29 @@ void ContactModel6D::calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatO
     dq.noalias() += gains_[1] * d.v_dq;
     dv.noalias() += gains_[1] * d.fJf;
   }
-  if (!local) {
-    // the constraint value at the actual acceleration (data now at (q, v, a))
-    d.c_local = pinocchio::getFrameAcceleration(model, pin, frame_id_, pinocchio::LOCAL).toVector();
-    if (gains_[0] != 0.) d.c_local += gains_[0] * pinocchio::log6(d.rMf).toVector();
-    if (gains_[1] != 0.) d.c_local += gains_[1] * d.v.toVector();
-    rotate_derivative(d, pin, d.dlocal_dx, da0_dx);
+}
+
+void ContactModel6D::calcDiffWorldAligned(FrameConstraintData& d, const pinocchio::Data& pin, MatOut da0_dx) const {
+  // a0 = X (a_local + kp log6(rMf) + kd v_local), X = diag(oRf, oRf): X a_local = ã and X v_local = ṽ
+  // (the joint's motion at p, world-aligned), and ∂(X l) = X Jlog6 J_local dq + [∂R] l per half, with
+  // ∂R/∂q_j = [s_ω]× R.
+  const int nv = state_->nv();
+  const double kp = gains_[0], kd = gains_[1];
+  Vector6d Xlog = Vector6d::Zero();
+  if (kp != 0.) {
+    pinocchio::Jlog6(d.rMf, d.Jlog);
+    d.dlocal_dx.leftCols(nv).noalias() = d.Jlog * d.fJf;
+    rotate_rows(pin, d.dlocal_dx.leftCols(nv), da0_dx.leftCols(nv));
+    da0_dx.leftCols(nv) *= kp;
+    rotate_rows(pin, pinocchio::log6(d.rMf).toVector(), Xlog);
+  } else {
+    da0_dx.leftCols(nv).setZero();
   }
+  da0_dx.rightCols(nv).setZero();
+  for_each_point_motion_column(pin, [&](int j, const PointMotionColumn& c) {
+    da0_dx.col(j) += c.da_dq + kd * c.dv_dq + kp * rotate_halves(c.J.tail<3>(), Xlog);
+    da0_dx.col(nv + j) = c.da_dv + kd * c.J;
+  });
 }
 
 // ---------------------------------------------------------------- impulse constraints

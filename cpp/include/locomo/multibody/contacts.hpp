@@ -63,6 +63,12 @@ class FrameConstraintModel {
   /// ∂(X c_local)/∂x from ∂c_local/∂x (dlocal) and c_local (d.c_local), world-aligned.
   void rotate_derivative(const FrameConstraintData& d, const pinocchio::Data& pin, const MatRef& dlocal,
                          MatOut out) const;
+  /// Calls f(j, motion) for each support column j of the frame's joint, with the column's derivatives
+  /// of the joint's motion taken at the frame origin p, world-aligned (ṽ = (ṗ, ω), ã = (a_o + α × p, α)),
+  /// from the world-frame kinematic derivatives of computeRNEADerivatives (see the .cpp).
+  struct PointMotionColumn;
+  template <class F>
+  void for_each_point_motion_column(const pinocchio::Data& pin, F&& f) const;
   std::shared_ptr<StateMultibody> state_;
   int dimension_;
   pinocchio::FrameIndex frame_id_;
@@ -130,6 +136,8 @@ class ContactModel6D : public ContactModel {
   void calcDiff(FrameConstraintData& d, pinocchio::Data& pin, MatOut da0_dx) const override;
 
  private:
+  /// calcDiff for a world-aligned contact (as ContactModel3D's).
+  void calcDiffWorldAligned(FrameConstraintData& d, const pinocchio::Data& pin, MatOut da0_dx) const;
   pinocchio::SE3 reference_;
 };
 
