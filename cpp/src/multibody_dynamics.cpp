@@ -187,6 +187,13 @@ void joint_forces(const Set& set, const pinocchio::Data& pin, ConstraintKKTData&
 }
 
 /// ∂RNEA/∂q += −Jᵀ ∂f_local/∂q of the world-aligned constraints (their force rotates with the frame).
+/// oMf of the set's active frames (all that its constraints and their forces read).
+template <class Set>
+void update_constraint_frames(const Set& set, const pinocchio::Model& model, pinocchio::Data& pin) {
+  for (const auto& e : set.entries())
+    if (e.active) pinocchio::updateFramePlacement(model, pin, e.model->frame_id());
+}
+
 template <class Set>
 void add_force_derivatives(const Set& set, std::vector<FrameConstraintData>& datas, pinocchio::Data& pin,
                            ConstraintKKTData& k) {
@@ -686,7 +693,7 @@ void DifferentialActionModelContactFwdDynamics::calcDynamics(DifferentialActionD
   pinocchio::nonLinearEffects(model, pin, q, v);
   pinocchio::crba(model, pin, q, pinocchio::Convention::WORLD);
   remove_gravity_bias(model, pin);  // data.a: accelerations at a = 0, for the drifts J̇c v
-  pinocchio::updateFramePlacements(model, pin);
+  update_constraint_frames(*contacts_, model, pin);
   int row = 0;
   const auto& entries = contacts_->entries();
   for (std::size_t i = 0; i < entries.size(); ++i) {
@@ -739,7 +746,7 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
   // ∂/∂x of RNEA(q, v, a, fext = λ) = M a + b − Jcᵀ λ at fixed a, λ (Carpentier & Mansard 2018); it
   // also leaves the kinematics at (q, v, a) and the joint Jacobians for the residuals, with the frames
   pinocchio::computeRNEADerivatives(model, pin, q, v, d.xout, k.fext);
-  pinocchio::updateFramePlacements(model, pin);
+  update_constraint_frames(*contacts_, model, pin);
   add_force_derivatives(*contacts_, d.constraint_datas, pin, k);
   int row = 0;
   const auto& entries = contacts_->entries();

@@ -107,7 +107,7 @@ std::shared_ptr<ResidualData> ResidualFramePlacement::createData(DataCollector* 
 }
 void ResidualFramePlacement::calc(ResidualData& data, const VecRef&, const VecRef&) const {
   auto& d = static_cast<FrameData&>(data);
-  d.rMf = reference_inverse_ * d.mb->pinocchio->oMf[frame_id_];
+  d.rMf = reference_inverse_ * pinocchio::updateFramePlacement(model(), *d.mb->pinocchio, frame_id_);
   d.r = pinocchio::log6(d.rMf).toVector();
 }
 void ResidualFramePlacement::calcDiff(ResidualData& data, const VecRef&, const VecRef&) const {
@@ -132,7 +132,7 @@ std::shared_ptr<ResidualData> ResidualFrameTranslation::createData(DataCollector
 }
 void ResidualFrameTranslation::calc(ResidualData& data, const VecRef&, const VecRef&) const {
   auto& d = static_cast<FrameData&>(data);
-  d.r = d.mb->pinocchio->oMf[frame_id_].translation() - reference_;
+  d.r = pinocchio::updateFramePlacement(model(), *d.mb->pinocchio, frame_id_).translation() - reference_;
 }
 void ResidualFrameTranslation::calcDiff(ResidualData& data, const VecRef&, const VecRef&) const {
   auto& d = static_cast<FrameData&>(data);
@@ -154,7 +154,7 @@ std::shared_ptr<ResidualData> ResidualFrameRotation::createData(DataCollector* s
 }
 void ResidualFrameRotation::calc(ResidualData& data, const VecRef&, const VecRef&) const {
   auto& d = static_cast<FrameData&>(data);
-  d.rRf.noalias() = reference_.transpose() * d.mb->pinocchio->oMf[frame_id_].rotation();
+  d.rRf.noalias() = reference_.transpose() * pinocchio::updateFramePlacement(model(), *d.mb->pinocchio, frame_id_).rotation();
   d.r = pinocchio::log3(d.rRf);
 }
 void ResidualFrameRotation::calcDiff(ResidualData& data, const VecRef&, const VecRef&) const {
@@ -207,7 +207,7 @@ void ResidualFrameVelocity::calcDiff(ResidualData& data, const VecRef&, const Ve
   d.Jv.setZero();
   pinocchio::getFrameVelocityDerivatives(model(), pd, frame_id_, pinocchio::LOCAL, d.J, d.Jv);
   const pinocchio::Motion vl = pinocchio::getFrameVelocity(model(), pd, frame_id_, pinocchio::LOCAL);
-  const Eigen::Matrix3d& R = pd.oMf[frame_id_].rotation();
+  const Eigen::Matrix3d& R = pinocchio::updateFramePlacement(model(), pd, frame_id_).rotation();
   d.J.topRows<3>().noalias() -= pinocchio::skew(vl.linear()) * d.Jv.bottomRows<3>();
   d.J.bottomRows<3>().noalias() -= pinocchio::skew(vl.angular()) * d.Jv.bottomRows<3>();
   d.Rx.block(0, 0, 3, nv).noalias() = R * d.J.topRows<3>();

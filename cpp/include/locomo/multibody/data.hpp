@@ -2,12 +2,13 @@
 // torques τ(u), and (for contact dynamics) the contact forces with their derivatives.
 //
 // Contract filled by every multibody dynamics model:
-//   calc(x, u):     forwardKinematics(q, v[, a]) and updateFramePlacements (oMi, oMf, v, a), centerOfMass
-//                   (com[0], vcom[0]); tau = S u.
+//   calc(x, u):     forwardKinematics(q, v[, a]) (oMi, v, a), the placements oMf of (at least) the active
+//                   contact / impulse frames, centerOfMass (com[0], vcom[0]); tau = S u.
 //   calcDiff(x, u): additionally the joint Jacobians (data.J) and the kinematic derivatives of
 //                   computeForwardKinematicsDerivatives / computeRNEADerivatives (for frame velocity
 //                   derivatives), and Jcom (jacobianCenterOfMass).
-// A residual that needs more (e.g. centroidal momentum derivatives) computes it itself.
+// A residual that needs more computes it itself: the placement of its own frame (updateFramePlacement),
+// centroidal momentum derivatives, ...
 // `pinocchio` is valid during the node's calc / calcDiff only: contact and impulse dynamics compute into
 // the calling thread's Data (Robot::thread_data), shared by all nodes that thread evaluates. (Free
 // dynamics keep one per node: their calcDiff, computeABADerivatives, leaves calc's local velocities.)
