@@ -186,7 +186,6 @@ void joint_forces(const Set& set, const pinocchio::Data& pin, ConstraintKKTData&
   }
 }
 
-/// ∂RNEA/∂q += −Jᵀ ∂f_local/∂q of the world-aligned constraints (their force rotates with the frame).
 /// oMf of the set's active frames (all that its constraints and their forces read).
 template <class Set>
 void update_constraint_frames(const Set& set, const pinocchio::Model& model, pinocchio::Data& pin) {
@@ -194,6 +193,8 @@ void update_constraint_frames(const Set& set, const pinocchio::Model& model, pin
     if (e.active) pinocchio::updateFramePlacement(model, pin, e.model->frame_id());
 }
 
+/// ∂RNEA/∂q (k.dtau_dx, left half) += −Jᵀ ∂f_local/∂q of the world-aligned constraints (their force
+/// rotates with the frame).
 template <class Set>
 void add_force_derivatives(const Set& set, std::vector<FrameConstraintData>& datas, pinocchio::Data& pin,
                            ConstraintKKTData& k) {
@@ -202,7 +203,8 @@ void add_force_derivatives(const Set& set, std::vector<FrameConstraintData>& dat
   for (std::size_t i = 0; i < entries.size(); ++i) {
     if (!entries[i].active) continue;
     const int dim = entries[i].model->dimension();
-    entries[i].model->addForceDerivative(datas[i], pin, k.lambda.segment(row, dim));
+    entries[i].model->addForceDerivative(datas[i], pin, k.lambda.segment(row, dim),
+                                         k.dtau_dx.leftCols(k.dtau_dx.cols() / 2));
     row += dim;
   }
 }
@@ -258,8 +260,8 @@ void FrameConstraintModel::addJointForce(const pinocchio::Data& pin, const VecRe
   joint_force += jMf.act(f);
 }
 
-void FrameConstraintModel::addForceDerivative(FrameConstraintData& d, pinocchio::Data& pin,
-                                              const VecRef& force) const {
+void FrameConstraintModel::addForceDerivative(FrameConstraintData& d, const pinocchio::Data& pin,
+                                              const VecRef& force, MatOut dtau_dq) const {
   if (reference_frame_ == pinocchio::LOCAL) return;
   // RNEA holds −Jᵀ f_local; with f_local = oRfᵀ λ at fixed λ: ∂f_local = [f_local]× Jω dq.
   // Both Jacobians vanish outside the support columns, so only those blocks of ∂RNEA/∂q change.
@@ -277,7 +279,7 @@ void FrameConstraintModel::addForceDerivative(FrameConstraintData& d, pinocchio:
     constexpr int dim = decltype(rows)::value;
     for (const ColumnRange& r : support_columns_)
       for (const ColumnRange& c : support_columns_)
-        pin.dtau_dq.block(r.start, c.start, r.size, c.size).noalias() -=
+        dtau_dq.block(r.start, c.start, r.size, c.size).noalias() -=
             d.fJf.topRows<dim>().middleCols(r.start, r.size).transpose().lazyProduct(
                 d.fJf_df.topRows<dim>().middleCols(c.start, c.size));
   };
@@ -634,8 +636,8 @@ ConstraintKKTData::ConstraintKKTData(int nv, int nc_total, int ncols)
       schur(MatrixXd::Zero(nc_total, nc_total)), drift(VectorXd::Zero(nc_total)), lambda(VectorXd::Zero(nc_total)),
       dconstraint_dx(MatrixXd::Zero(nc_total, 2 * nv)), rhs(MatrixXd::Zero(nv, ncols)), Minv(MatrixXd::Zero(nv, nv)),
       Sinv(MatrixXd::Zero(nc_total, nc_total)), schur_factor_inv(MatrixXd::Zero(nc_total, nc_total)),
-      SinvJc(MatrixXd::Zero(nc_total, nv)),
-      dlambda(MatrixXd::Zero(nc_total, ncols)) {}
+      SinvJc(MatrixXd::Zero(nc_total, nv)), dlambda(MatrixXd::Zero(nc_total, ncols)),
+      dtau_dx(MatrixXd::Zero(nv, 2 * nv)) {}
 
 DifferentialActionDataContactFwdDynamics::DifferentialActionDataContactFwdDynamics(
     const DifferentialActionModelContactFwdDynamics& m)
@@ -745,7 +747,8 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
 
   // ∂/∂x of RNEA(q, v, a, fext = λ) = M a + b − Jcᵀ λ at fixed a, λ (Carpentier & Mansard 2018); it
   // also leaves the kinematics at (q, v, a) and the joint Jacobians for the residuals, with the frames
-  pinocchio::computeRNEADerivatives(model, pin, q, v, d.xout, k.fext);
+  pinocchio::computeRNEADerivatives(model, pin, q, v, d.xout, k.fext, k.dtau_dx.leftCols(nv),
+                                    k.dtau_dx.rightCols(nv), pin.M);
   update_constraint_frames(*contacts_, model, pin);
   add_force_derivatives(*contacts_, d.constraint_datas, pin, k);
   int row = 0;
@@ -770,14 +773,11 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
     const int ny = ndx + nu_;
     k.Minv.noalias() = k.Minv_factor.transpose() * k.Minv_factor;
     auto Y = k.rhs.leftCols(ny);
-    Y.leftCols(nv).noalias() = -k.Minv * pin.dtau_dq;
-    Y.middleCols(nv, nv).noalias() = -k.Minv * pin.dtau_dv;
+    Y.leftCols(ndx).noalias() = -k.Minv * k.dtau_dx;
     if (actuation_->selects_last_joints())
       Y.rightCols(nu_) = k.Minv.rightCols(nu_);  // S = [0; I]
     else
       Y.rightCols(nu_).noalias() = k.Minv * d.dtau_du;
-    d.Fx = Y.leftCols(ndx);
-    d.Fu = Y.rightCols(nu_);
     if (nc > 0) {
       const auto Jc = k.Jc.topRows(nc);
       auto MinvJt = k.rhs.middleCols(ny, nc);
@@ -790,9 +790,10 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
       dl.leftCols(ndx).noalias() = -Sinv * k.dconstraint_dx.topRows(nc);
       dl.rightCols(nu_).setZero();
       dl.noalias() -= SinvJc * Y;
-      d.Fx.noalias() += MinvJt * dl.leftCols(ndx);
-      d.Fu.noalias() += MinvJt * dl.rightCols(nu_);
+      Y.noalias() += MinvJt * dl;  // [∂a/∂x, ∂a/∂u]
     }
+    d.Fx = Y.leftCols(ndx);
+    d.Fu = Y.rightCols(nu_);
   }
   scatter_forces(*contacts_, k, d.contacts, true, ndx, nu_);
   pinocchio::jacobianCenterOfMass(model, pin, false);
@@ -945,7 +946,8 @@ void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics
   }
   // ∂(M(q) Δv − Jcᵀ Λ)/∂q = ∂RNEA(q, 0, Δv, Λ)/∂q without gravity
   d.dv = vnext - v;
-  pinocchio::computeRNEADerivatives(model_no_gravity_, pin, q, d.zero_nv, d.dv, k.fext);
+  pinocchio::computeRNEADerivatives(model_no_gravity_, pin, q, d.zero_nv, d.dv, k.fext, k.dtau_dx.leftCols(nv),
+                                    k.dtau_dx.rightCols(nv), pin.M);
   add_force_derivatives(*impulses_, d.constraint_datas, pin, k);
 
   d.Fx.setZero();
@@ -959,7 +961,7 @@ void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics
     // through calc's factor (same q): M⁻¹ = Rᵀ R, M⁻¹ Jcᵀ = Rᵀ W
     k.Minv.noalias() = k.Minv_factor.transpose() * k.Minv_factor;
     auto Y = k.rhs.leftCols(nv);
-    Y.noalias() = -k.Minv * pin.dtau_dq;
+    Y.noalias() = -k.Minv * k.dtau_dx.leftCols(nv);
     auto MinvJt = k.rhs.middleCols(nv, nc);
     MinvJt.noalias() = k.Minv_factor.transpose() * k.W.leftCols(nc);
     auto dvnext_dq = d.Fx.bottomLeftCorner(nv, nv);

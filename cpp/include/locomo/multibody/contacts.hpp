@@ -51,9 +51,10 @@ class FrameConstraintModel {
   /// Adds the spatial force of λ (dimension entries, in reference_frame) to its parent joint's external
   /// force (LOCAL joint frame). Needs data.oMf of the frame.
   void addJointForce(const pinocchio::Data& pin, const VecRef& force, pinocchio::Force& joint_force) const;
-  /// World-aligned only: adds −Jᵀ ∂f_local/∂q (f_local = oRfᵀ λ) to ∂RNEA/∂q in pin.dtau_dq; uses d.fJf
+  /// World-aligned only: adds −Jᵀ ∂f_local/∂q (f_local = oRfᵀ λ) to ∂RNEA/∂q (dtau_dq); uses d.fJf
   /// from calc.
-  void addForceDerivative(FrameConstraintData& d, pinocchio::Data& pin, const VecRef& force) const;
+  void addForceDerivative(FrameConstraintData& d, const pinocchio::Data& pin, const VecRef& force,
+                          MatOut dtau_dq) const;
 
  protected:
   FrameConstraintModel(std::shared_ptr<StateMultibody> state, const std::string& frame, int dimension, int nu,

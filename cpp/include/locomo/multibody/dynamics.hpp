@@ -64,6 +64,7 @@ struct ConstraintKKTData {
   MatrixXd SinvJc;             // S⁻¹ Jc
   MatrixXd dlambda;            // nc_total × ncols; the active rows through active_dlambda
   std::vector<pinocchio::Force> fext;  // per joint (LOCAL): the contact forces λ of calc, for calcDiff
+  MatrixXd dtau_dx;            // nv × 2nv: [∂RNEA/∂q, ∂RNEA/∂v], side by side for one product with M⁻¹
 
   /// The first rows × cols entries of a buffer as one contiguous matrix (leading dimension `rows`):
   /// products into it are single passes, where a block of the full-size buffer is written column by
