@@ -73,8 +73,7 @@ bool factorize_kkt(const pinocchio::Model& model, pinocchio::Data& pin, Constrai
   gram_lower(W, S);
   S.diagonal().array() += damping;
   const double scale = S.diagonal().cwiseAbs().maxCoeff();
-  Eigen::LLT<Eigen::Ref<MatrixXd>> llt(S);  // in place, reads the lower triangle
-  if (llt.info() != Eigen::Success) return k.solved = false;
+  if (!cholesky_lower_in_place(S)) return k.solved = false;
   // a pivot ~ 0 relative to the diagonal means a (numerically) rank-deficient Jc
   const double min_pivot = S.diagonal().minCoeff();
   if (!(min_pivot * min_pivot > 1e-13 * scale)) return k.solved = false;

@@ -550,8 +550,7 @@ bool SolverDDP::riccatiStep(long t, bool allow_two_threads) {
       add_symmetric_product(Vxx_[t], K_[t].transpose(), QuuK_Qux);
       add_symmetric_product(Vxx_[t], Qux.transpose(), K_[t]);
     } else {
-      Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Quu);  // in place: L in the lower triangle
-      if (llt.info() != Eigen::Success) return false;
+      if (!cholesky_lower_in_place(Quu)) return false;  // in place: L in the lower triangle
       // k = −Quu⁻¹ Qu, K = −Quu⁻¹ Qux;  Vx = Qx + Quxᵀ k, Vxx = Qxx + Quxᵀ K.
       // Quu⁻¹ = L⁻ᵀ L⁻¹: one small inverse and plain products cost less than the triangular solves with
       // ndx + 1 right-hand sides.

@@ -4,6 +4,8 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cmath>
+#include <limits>
 #include <type_traits>
 
 namespace locomo {
@@ -33,6 +35,25 @@ void invert_unit_upper_triangular(const In& U, Out&& X) {
       subtract_scaled(k, xk, u + k * ldu, x);
     }
   }
+}
+
+/// In-place Cholesky factor A = L Lᵀ in the lower triangle (the strict upper triangle is neither read
+/// nor written), right-looking, column by column (Eigen's LLT spends more on its blocking than on the
+/// arithmetic at n ≈ 12). False if a pivot is not positive or not finite.
+template <class Mat>
+bool cholesky_lower_in_place(Mat&& A) {
+  static_assert(!std::decay_t<Mat>::IsRowMajor, "column-major storage");
+  const Eigen::Index n = A.rows(), lda = A.outerStride();
+  double* a = A.data();
+  for (Eigen::Index j = 0; j < n; ++j) {
+    double* aj = a + j * lda;
+    if (!(aj[j] > 0.) || !(aj[j] < std::numeric_limits<double>::infinity())) return false;
+    aj[j] = std::sqrt(aj[j]);
+    const double inv = 1. / aj[j];
+    for (Eigen::Index i = j + 1; i < n; ++i) aj[i] *= inv;
+    for (Eigen::Index k = j + 1; k < n; ++k) subtract_scaled(n - k, aj[k], aj + k, a + k * lda + k);
+  }
+  return true;
 }
 
 /// X = L⁻¹ for a lower-triangular L (only the lower triangle is read), by forward substitution on the
