@@ -94,7 +94,7 @@ class ContactModel : public FrameConstraintModel {
  public:
   const Eigen::Vector2d& gains() const { return gains_; }
   /// Jc (dimension × nv) and a0 = J̇c v + kp·error + kd·velocity. Needs forwardKinematics(q, v, 0),
-  /// updateFramePlacements and the joint Jacobians in `pin`.
+  /// the placement of its frame (updateFramePlacement) and the joint Jacobians in `pin`.
   virtual void calc(FrameConstraintData& d, pinocchio::Data& pin, MatOut Jc, VecOut a0) const = 0;
   /// ∂(Jc a + a0)/∂x (dimension × ndx) at the actual acceleration a. Needs the kinematics and the
   /// kinematic derivatives (J, dVdq, dAdq, dAdv) of computeRNEADerivatives(q, v, a) in `pin`.
