@@ -128,7 +128,8 @@ def test_same_converged_cost_as_crocoddyl():
 
 @pytest.mark.parametrize("argv,message", [
     (["solve", "anymal_walk", "--dt", "-0.01"], "dt must be > 0"),
-    (["solve", "anymal_trot", "--knots", "0"], "step_knots must be > 0"),
+    (["solve", "anymal_trot", "--knots", "0"], "knots must be > 0, got 0"),
+    (["solve", "anymal_trot", "--dt", "1e6"], "--dt must be in [0.0, 10.0]"),
     (["solve", "anymal_jmp"], "unknown scenario 'anymal_jmp'; closest: anymal_jump"),
 ])
 def test_bad_legged_cli_input(argv, message, capsys):

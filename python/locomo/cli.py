@@ -1,60 +1,116 @@
-"""Command line: `locomo list`, `locomo solve <scenario> [--solver ...] [--max-iter N] [--threads N] [--out DIR]`."""
+"""Command line: `locomo list`, `locomo solve <scenario> …`, and the commands registered in COMMANDS.
+
+Each command is a module with `add_arguments(parser)` and `run(args) -> exit code`; it raises
+`CliError` for bad input (printed as one line, exit code 2). Command modules import their heavy
+dependencies (MuJoCo, matplotlib, scikit-learn…) inside `run`, so `locomo --help` stays fast.
+Ctrl-C ends any command with exit code 130, without writing partial results.
+"""
 import argparse
-import json
-import os
+import importlib
 import sys
 import time
 
 import numpy as np
 
-import locomo
-from locomo import scenarios
-
-SOLVERS = {
-    "fddp": locomo.SolverFDDP,
-    "ddp": locomo.SolverDDP,
-    "box-fddp": locomo.SolverBoxFDDP,
-    "box-ddp": locomo.SolverBoxDDP,
-    "kkt": locomo.SolverKKT,
+# name → (module, one-line help). `locomo.cli` itself provides list and solve.
+COMMANDS = {
+    "list": ("locomo.cli", "list the scenarios"),
+    "solve": ("locomo.cli", "solve a scenario and save the result"),
 }
+
+SOLVER_NAMES = ("fddp", "ddp", "box-fddp", "box-ddp", "kkt")
+MAX_THREADS = 256        # ShootingProblem.nthreads accepts no more
+MAX_ITERATIONS = 100000  # an iteration budget beyond this is a typo, not a plan
+MAX_NODES = 200000       # ~ tens of GB for a legged robot: refuse before allocating
 
 
 class CliError(Exception):
     """Bad command-line input: printed as one line, exit code 2."""
 
 
+def solver_class(name):
+    import locomo
+    return {"fddp": locomo.SolverFDDP, "ddp": locomo.SolverDDP, "box-fddp": locomo.SolverBoxFDDP,
+            "box-ddp": locomo.SolverBoxDDP, "kkt": locomo.SolverKKT}[name]
+
+
+def add_arguments(p, command):
+    if command != "solve":
+        return
+    p.add_argument("scenario")
+    p.add_argument("--solver", default="fddp", choices=SOLVER_NAMES)
+    p.add_argument("--max-iter", type=int, default=None, help="iteration budget (default: the scenario's)")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--dt", type=float, default=None, help="time step in seconds (scenario default if omitted)")
+    p.add_argument("--knots", type=int, default=None, help="knots per phase (scenario default if omitted)")
+    p.add_argument("--out", default="results", help="output folder (default: results)")
+    p.add_argument("--quiet", action="store_true", help="no per-iteration table")
+
+
 def parser():
     p = argparse.ArgumentParser(prog="locomo", description="Optimal control for legged locomotion.")
     sub = p.add_subparsers(dest="command", required=True)
-    sub.add_parser("list", help="list the scenarios")
-    s = sub.add_parser("solve", help="solve a scenario and save the result")
-    s.add_argument("scenario")
-    s.add_argument("--solver", default="fddp", choices=sorted(SOLVERS))
-    s.add_argument("--max-iter", type=int, default=None, help="iteration budget (default: the scenario's)")
-    s.add_argument("--threads", type=int, default=1)
-    s.add_argument("--dt", type=float, default=None, help="time step in seconds (scenario default if omitted)")
-    s.add_argument("--knots", type=int, default=None, help="knots per phase (scenario default if omitted)")
-    s.add_argument("--out", default="results", help="output folder (default: results)")
-    s.add_argument("--quiet", action="store_true", help="no per-iteration table")
+    for name, (module, help_text) in COMMANDS.items():
+        sp = sub.add_parser(name, help=help_text)
+        if module == __name__:
+            add_arguments(sp, name)
+        else:
+            importlib.import_module(module).add_arguments(sp)
     return p
 
 
-def solve(args):
+def check_range(flag, value, low, high):
+    if value is not None and not (low <= value <= high):
+        raise CliError(f"{flag} must be in [{low}, {high}], got {value}")
+
+
+def build_scenario(args):
+    """The scenario named by args.scenario with --dt / --knots, or CliError."""
+    from locomo import scenarios
+
     options = {k: v for k, v in (("dt", args.dt), ("knots", args.knots)) if v is not None}
-    if args.threads < 1:
-        raise CliError(f"--threads must be ≥ 1, got {args.threads}")
-    if args.max_iter is not None and args.max_iter < 0:
-        raise CliError(f"--max-iter must be ≥ 0, got {args.max_iter}")
     try:
         sc = scenarios.build(args.scenario, **options)
-    except (ValueError, TypeError) as e:
-        raise CliError(str(e)) from e
+    except (ValueError, TypeError, OverflowError, MemoryError) as e:
+        raise CliError(str(e).splitlines()[0] if str(e) else type(e).__name__) from e
+    if sc.problem.T > MAX_NODES:
+        raise CliError(f"the problem has {sc.problem.T} nodes, more than the {MAX_NODES} allowed")
+    for name, seq in (("warm-start state", sc.init_xs), ("warm-start control", sc.init_us)):
+        for i, v in enumerate(seq):
+            if not np.all(np.isfinite(v)):
+                raise CliError(f"the {name} {i} is not finite (is --dt {args.dt} sensible?)")
+    if sc.dt is None and args.dt is not None:
+        raise CliError(f"scenario '{sc.name}' has no time step: --dt does not apply")
+    return sc
+
+
+def list_scenarios():
+    from locomo import scenarios
+
+    width = max(len(n) for n in scenarios.names())
+    for name in scenarios.names():
+        print(f"{name:<{width}}  {scenarios.REGISTRY[name].description}")
+    return 0
+
+
+def solve(args):
+    import locomo
+    from locomo import results
+
+    check_range("--threads", args.threads, 1, MAX_THREADS)
+    check_range("--max-iter", args.max_iter, 0, MAX_ITERATIONS)
+    if args.dt is not None and not (np.isfinite(args.dt) and args.dt > 0):
+        raise CliError(f"dt must be > 0 and finite, got {args.dt}")
+    if args.knots is not None and args.knots <= 0:
+        raise CliError(f"knots must be > 0, got {args.knots}")
+    check_range("--knots", args.knots, 1, MAX_NODES)
+    check_range("--dt", args.dt, 0.0, 10.0)
+    sc = build_scenario(args)
     problem = sc.problem
     problem.nthreads = args.threads
-    solver = SOLVERS[args.solver](problem)
+    solver = solver_class(args.solver)(problem)
     logger = locomo.CallbackLogger()
-    callbacks = [logger] if args.quiet else [locomo.CallbackVerbose(), logger]
-    solver.set_callbacks(callbacks)
+    solver.set_callbacks([logger] if args.quiet else [locomo.CallbackVerbose(), logger])
     max_iter = sc.max_iter if args.max_iter is None else args.max_iter
     print(f"locomo solve {sc.name}: {problem.T} nodes, solver {args.solver}, max {max_iter} iterations, "
           f"{args.threads} thread(s)", flush=True)
@@ -62,6 +118,7 @@ def solve(args):
     converged = solver.solve(sc.init_xs, sc.init_us, max_iter)
     wall = time.perf_counter() - t0
     iters = max(solver.iter, 1)
+    timings = dict(solver.timings)
     summary = {
         "scenario": sc.name,
         "solver": args.solver,
@@ -73,53 +130,58 @@ def solve(args):
         "stop": solver.stop,
         "gaps": solver.gap_norm,
         "nodes": problem.T,
+        "dt": sc.dt,
         "threads": args.threads,
         "wall_time_s": wall,
         "ms_per_iteration": 1e3 * wall / iters,
-        "phase_times_s": dict(solver.timings),
+        "phase_times_s": timings,
     }
-    os.makedirs(args.out, exist_ok=True)
     arrays = {
         "xs": np.array(solver.xs),
-        "us": np.array(solver.us, dtype=object) if len({len(u) for u in solver.us}) > 1 else np.array(solver.us),
+        "us": list(solver.us),
         "history_cost": np.array(logger.costs),
         "history_stop": np.array(logger.stops),
         "history_gaps": np.array(logger.gaps),
         "history_step": np.array(logger.steps),
         "wall_time_s": np.array(wall),
     }
+    arrays.update({f"timing_{k}": np.array(v) for k, v in timings.items()})
     if sc.extras is not None:
         arrays.update(sc.extras(solver))
-    np.savez(os.path.join(args.out, f"{sc.name}.npz"), **arrays)
-    with open(os.path.join(args.out, f"{sc.name}.json"), "w") as f:
-        json.dump(summary, f, indent=2)
+    try:
+        npz, _ = results.save(args.out, sc.name, arrays, summary)
+    except results.ResultsError as e:
+        raise CliError(str(e)) from e
     print(f"\n{'converged' if converged else 'NOT converged'} ({solver.status}: {solver.status_message})")
     print(f"iterations {solver.iter}, cost {solver.cost:.8g}, gaps {solver.gap_norm:.2e}, "
           f"wall {wall:.3f} s, {summary['ms_per_iteration']:.2f} ms/iteration")
-    t = solver.timings
-    print("per iteration: " + ", ".join(f"{phase} {1e3 * t[phase] / iters:.2f} ms"
+    print("per iteration: " + ", ".join(f"{phase} {1e3 * timings[phase] / iters:.2f} ms"
                                         for phase in ("calc", "calc_diff", "backward", "forward")) +
-          f" ({t['forward_passes']} forward passes in all)")
-    print(f"wrote {os.path.join(args.out, sc.name)}.npz and .json")
+          f" ({timings['forward_passes']} forward passes in all)")
+    print(f"wrote {npz[:-4]}.npz and .json")
     return 0 if converged else 1
 
 
+def run(args):
+    return list_scenarios() if args.command == "list" else solve(args)
+
+
 def main(argv=None):
-    p = parser()
     try:
-        args = p.parse_args(argv)
-    except SystemExit as e:  # argparse already printed its one-line usage error
-        return int(e.code or 0)
-    try:
-        if args.command == "list":
-            width = max(len(n) for n in scenarios.names())
-            for name in scenarios.names():
-                print(f"{name:<{width}}  {scenarios.REGISTRY[name].description}")
-            return 0
-        return solve(args)
+        p = parser()
+        try:
+            args = p.parse_args(argv)
+        except SystemExit as e:  # argparse already printed its one-line usage error
+            return int(e.code or 0)
+        module = COMMANDS[args.command][0]
+        mod = sys.modules[__name__] if module == __name__ else importlib.import_module(module)
+        return mod.run(args)
     except CliError as e:
         print(f"locomo: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("locomo: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
