@@ -47,12 +47,41 @@ def build_legged(name, dt=None, knots=None):
     if knots is not None:
         params[KNOT_PARAMETER[gait]] = knots
     builder = builder_for(robot_name)
+    touchdowns = _record_touchdowns(builder)
     x0 = builder.x_default
     nodes = getattr(builder, gait)(x0, **params)
     problem = builder.problem(x0, nodes)
     init_xs = [x0] * (problem.T + 1)
     init_us = problem.quasi_static([x0] * problem.T)
-    return Scenario(name, problem, init_xs, init_us, max_iter=100, dt=params["dt"], extras=contact_forces)
+    return Scenario(name, problem, init_xs, init_us, max_iter=100, dt=params["dt"],
+                    extras=lambda solver: result_extras(solver, builder, touchdowns))
+
+
+def _record_touchdowns(builder):
+    """The foot targets of every touchdown node, in the order the gait creates them (= node order)."""
+    targets = []
+    make_touchdown = builder.touchdown_node
+
+    def touchdown_node(landing, swing):
+        targets.append([(t.foot, np.array(t.position, dtype=float)) for t in swing])
+        return make_touchdown(landing, swing)
+
+    builder.touchdown_node = touchdown_node
+    return targets
+
+
+def _contact_names(model):
+    """(kind, active foot frames) of a node: 'contact' (contact dynamics), 'impulse' or 'free'."""
+    differential = getattr(model, "differential", None)
+    if differential is not None:
+        contacts = getattr(differential, "contacts", None)
+        if contacts is None:
+            return "free", []
+        return "contact", [n[: -len("_contact")] if n.endswith("_contact") else n for n in contacts.active_names]
+    impulses = getattr(model, "impulses", None)
+    if impulses is not None:
+        return "impulse", [n[: -len("_impulse")] if n.endswith("_impulse") else n for n in impulses.active_names]
+    return "free", []
 
 
 def contact_forces(solver):
@@ -69,6 +98,75 @@ def contact_forces(solver):
     out = np.empty(len(forces), dtype=object)
     out[:] = forces
     return {"contact_forces": out}
+
+
+def result_extras(solver, builder, touchdowns):
+    """What `locomo view` / `locomo plot` need besides xs and us (schema: docs/viewer.md).
+
+    Per node k: node_dt (0 at impulse nodes), contact_active[k, i] for the feet contact_frame_names[i],
+    the world-aligned contact force (N) and torque (N m, 6D contacts) per foot, NaN where the foot is not
+    in contact or at an impulse node (its impulse, N s, stays in contact_forces). Per state: com and the
+    centroidal momentum split into linear_momentum and angular_momentum (about the CoM, eq. of the
+    centroidal dynamics L̇ = Σ (pₖ − c) × λₖ). Footstep targets: the touchdown nodes' foot targets."""
+    import locomo
+
+    problem = solver.problem
+    feet = list(builder.feet)
+    index = {f: i for i, f in enumerate(feet)}
+    T, nf = problem.T, len(feet)
+    node_dt = np.zeros(T)
+    active = np.zeros((T, nf), dtype=np.int8)
+    force = np.full((T, nf, 3), np.nan)
+    torque = np.full((T, nf, 3), np.nan)
+    impulse_nodes = []
+    for k, (model, data) in enumerate(zip(problem.running_models, problem.running_datas)):
+        kind, names = _contact_names(model)
+        node_dt[k] = getattr(model, "dt", 0.0) if kind != "impulse" else 0.0
+        for name in names:
+            if name in index:
+                active[k, index[name]] = 1
+        if kind == "impulse":
+            impulse_nodes.append(k)
+        if kind != "contact" or not names:
+            continue
+        stacked = np.asarray(data.differential.forces, dtype=float)
+        width = stacked.size // len(names)  # 3 (point contact) or 6 (force, torque)
+        for j, name in enumerate(names):
+            if name in index:
+                force[k, index[name]] = stacked[j * width: j * width + 3]
+                if width == 6:
+                    torque[k, index[name]] = stacked[j * width + 3: j * width + 6]
+    momentum = locomo.ResidualEvaluator(locomo.ResidualCentroidalMomentum(builder.state, np.zeros(6), 0))
+    xs = [np.asarray(x) for x in solver.xs]
+    com = np.array([builder.com(x) for x in xs])
+    h = np.array([momentum.calc(x).r.copy() for x in xs])
+    step_frames, step_targets, step_nodes = [], [], []
+    for k, targets in zip(impulse_nodes + ([T] if len(touchdowns) > len(impulse_nodes) else []), touchdowns):
+        for foot, position in targets:
+            step_frames.append(foot)
+            step_targets.append(position)
+            step_nodes.append(k)
+    robot = builder.robot
+    extras = contact_forces(solver)
+    extras.update({
+        "kind": np.array("whole_body"),
+        "robot": np.array(robot.name),
+        "dt": np.array(float(np.max(node_dt)) if T else 0.0),
+        "node_dt": node_dt,
+        "contact_frame_names": np.array(feet),
+        "contact_active": active,
+        "contact_force_world": force,
+        "contact_torque_world": torque,
+        "com": com,
+        "linear_momentum": h[:, :3],
+        "angular_momentum": h[:, 3:],
+        "footstep_frames": np.array(step_frames, dtype=str),
+        "footstep_targets": np.array(step_targets, dtype=float).reshape(-1, 3),
+        "footstep_nodes": np.array(step_nodes, dtype=np.int64),
+        "torque_limit": np.asarray(robot.effort_limit, dtype=float)[robot.nv - builder.nu:],
+        "friction_coefficient": np.array(float(builder.mu)),
+    })
+    return extras
 
 
 def _register(name):
