@@ -1,0 +1,1 @@
+"""Execute plans in MuJoCo (see docs/simulation.md)."""
