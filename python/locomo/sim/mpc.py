@@ -1,0 +1,116 @@
+"""Model-predictive control: FDDP re-solved from the measured state on a receding horizon.
+
+Every `period` seconds (one node: 10 ms for the quadruped gaits) the controller takes the plan's nodes
+from the current time over `horizon` seconds (≥ 0.5 s), then standing nodes after the plan (all feet in
+contact, CoM held over the final one), warm-starts from the previous solution shifted by the nodes
+elapsed (the plan's own solution for the new nodes at the end) and runs a few FDDP iterations. Between
+ticks it applies the first node's Riccati policy u₀ − K₀ (x ⊖ x₀(t)) (Crocoddyl's MPC examples; Mastalli
+et al. 2020), saturated at the effort limits by the actuators.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .controllers import Controller, policy
+
+HORIZON_S = 0.5
+MAX_ITER = 3
+
+
+class MPC(Controller):
+    name = "mpc"
+
+    def __init__(self, plan, sim_model, duration, horizon=HORIZON_S, max_iter=MAX_ITER):
+        super().__init__(plan, sim_model)
+        import locomo
+
+        if not (np.isfinite(horizon) and 0 < horizon <= 10):
+            raise ValueError(f"horizon must be in (0, 10] s, got {horizon}")
+        self.locomo = locomo
+        dt = float(np.max(plan.dts))
+        self.period = dt
+        self.max_iter = int(max_iter)
+        self.H = int(math.ceil(horizon / dt - 1e-9))
+        # the node sequence: the plan's running nodes, its terminal node, then standing nodes
+        models = list(plan.problem.running_models) + [plan.problem.terminal_model]
+        xs = list(plan.xs)
+        us = list(plan.us)
+        dts = list(plan.dts) + [dt]
+        x_end = np.asarray(plan.xs[-1])
+        standing_nodes = int(math.ceil(max(duration - plan.duration, 0.0) / dt)) + self.H + 2
+        builder = plan.builder
+        stand = builder.support_node(dt, plan.feet, builder.com(x_end))
+        u_stand = np.asarray(stand.quasi_static(stand.createData(), x_end))
+        us.append(u_stand)                     # the terminal node, now a running one
+        for _ in range(standing_nodes):
+            models.append(stand)
+            xs.append(x_end)
+            us.append(u_stand)
+            dts.append(dt)
+        xs.append(x_end)
+        self.models, self.ref_xs, self.ref_us = models, xs, us
+        self.times = np.concatenate([[0.0], np.cumsum(dts)])
+        self.impulse = [hasattr(m, "impulses") for m in models]
+        self.start = None       # first node of the current window
+        self.solver = None
+        self.next_tick = 0.0
+        self.tick_ms = []
+        self.iterations = []
+        self.statuses = {}
+
+    # the one function to switch to problem.circular_append / update_model once they exist
+    def window_problem(self, x, s):
+        """The ShootingProblem from node s over the horizon, starting at the measured x."""
+        end = s + self.H
+        while self.impulse[end]:   # the terminal node must be a support node
+            end += 1
+        return self.locomo.ShootingProblem(np.asarray(x), self.models[s:end], self.models[end]), end
+
+    def node_at(self, t):
+        """First window node at time t: an impulse node at exactly t comes first."""
+        s = int(np.searchsorted(self.times, t - 1e-9, side="left"))
+        return min(s, len(self.models) - self.H - 3)
+
+    def tick(self, t, x):
+        t0 = time.perf_counter()
+        s = self.node_at(t)
+        problem, end = self.window_problem(x, s)
+        n = end - s
+        if self.solver is None:
+            init_xs = [np.asarray(v) for v in self.ref_xs[s:end + 1]]
+            init_us = [np.asarray(u) for u in self.ref_us[s:end]]
+        else:
+            shift = s - self.start
+            prev_xs, prev_us = list(self.solver.xs), list(self.solver.us)
+            init_xs = prev_xs[shift:][: n + 1]
+            init_us = prev_us[shift:][:n]
+            init_xs += [np.asarray(v) for v in self.ref_xs[s + len(init_xs):end + 1]]
+            init_us += [np.asarray(u) for u in self.ref_us[s + len(init_us):end]]
+        init_xs[0] = np.asarray(x)
+        solver = self.locomo.SolverFDDP(problem)
+        solver.solve(init_xs, init_us, self.max_iter)
+        if not all(np.all(np.isfinite(u)) for u in solver.us):
+            raise FloatingPointError(f"MPC solve at t={t:.3f} s gave non-finite controls ({solver.status})")
+        self.statuses[solver.status] = self.statuses.get(solver.status, 0) + 1
+        self.solver, self.start = solver, s
+        self.iterations.append(solver.iter)
+        self.tick_ms.append(1e3 * (time.perf_counter() - t0))
+
+    def __call__(self, t, x):
+        if t >= self.next_tick - 1e-9:
+            self.tick(t, x)
+            self.next_tick += self.period
+        # the window node holding t, and the reference interpolated within it
+        j = int(np.searchsorted(self.times, t + 1e-9, side="right")) - 1 - self.start
+        j = min(max(j, 0), len(self.solver.us) - 1)
+        while self.impulse[self.start + j] and j + 1 < len(self.solver.us):
+            j += 1
+        solver = self.solver
+        dt = self.times[self.start + j + 1] - self.times[self.start + j]
+        alpha = min(max((t - self.times[self.start + j]) / dt, 0.0), 1.0) if dt > 0 else 0.0
+        state = self.plan.state
+        x_ref = state.integrate(solver.xs[j], alpha * state.diff(solver.xs[j], solver.xs[j + 1]))
+        return policy(solver, j, x, x_ref=x_ref, u_ref=solver.us[j])

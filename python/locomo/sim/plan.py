@@ -1,0 +1,117 @@
+"""A plan to execute: a solved legged scenario (states, controls, gains) on its time grid."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Plan:
+    name: str                 # scenario
+    robot_name: str
+    problem: object           # the ShootingProblem it solves
+    solver: object            # the solver that produced it (gains, solver.policy)
+    xs: list
+    us: list
+    feet: list
+    support: list             # per node: the feet in contact (for an impulse node: the landing feet)
+    impulse: np.ndarray       # per node: is it a touchdown (zero duration)?
+    dts: np.ndarray           # per node
+    times: np.ndarray         # per node: start time; times[-1] = end of the plan
+    builder: object = None    # the gait builder (standing nodes for MPC)
+    gains: list = field(default=None)  # per node K (Crocoddyl's sign: u = u* − K (x ⊖ x*)) from a results file
+
+    @property
+    def duration(self):
+        return float(self.times[-1])
+
+    @property
+    def state(self):
+        return self.problem.running_models[0].state
+
+    def node_at(self, t):
+        """The running (non-impulse) node whose interval [t_k, t_k + dt_k) holds t; the last one after
+        the plan's end."""
+        k = int(np.searchsorted(self.times[:-1], t + 1e-9, side="right")) - 1
+        k = min(max(k, 0), len(self.dts) - 1)
+        while k > 0 and self.impulse[k]:
+            k -= 1
+        while self.impulse[k] and k + 1 < len(self.dts):
+            k += 1
+        return k
+
+    def reference(self, t):
+        """(x*, k): the planned state at time t (interpolated on the manifold between the nodes), and the
+        node k it lies in. After the plan: its last state."""
+        if t >= self.duration:
+            return np.asarray(self.xs[-1]), len(self.dts) - 1 if not self.impulse[-1] else self.node_at(t)
+        k = self.node_at(t)
+        alpha = min(max((t - self.times[k]) / self.dts[k], 0.0), 1.0)
+        state = self.state
+        x = state.integrate(self.xs[k], alpha * state.diff(self.xs[k], self.xs[k + 1]))
+        return x, k
+
+    def support_at(self, t):
+        if t >= self.duration:
+            return set(self.feet)
+        return set(self.support[self.node_at(t)])
+
+
+def node_support(model, feet):
+    """The feet in contact (or landing) in one node."""
+    if hasattr(model, "impulses"):
+        names = model.impulses.active_names
+        return [f for f in feet if f"{f}_impulse" in names], True
+    contacts = model.differential.contacts
+    names = contacts.active_names
+    return [f for f in feet if f"{f}_contact" in names], False
+
+
+def from_solver(name, solver, builder=None, gains=None):
+    """A Plan from a solved scenario's solver."""
+    from locomo.scenarios import legged
+
+    if name not in legged.SCENARIOS:
+        raise ValueError(f"scenario '{name}' is not a legged scenario: simulate needs a robot "
+                         f"(legged: {', '.join(sorted(legged.SCENARIOS))})")
+    robot_name = legged.SCENARIOS[name][0]
+    from locomo import robots
+
+    feet = robots.feet(robot_name)
+    problem = solver.problem
+    support, impulse, dts = [], [], []
+    for m in problem.running_models:
+        s, imp = node_support(m, feet)
+        support.append(s)
+        impulse.append(imp)
+        dts.append(0.0 if imp else float(m.dt))
+    times = np.concatenate([[0.0], np.cumsum(dts)])
+    return Plan(name, robot_name, problem, solver, [np.array(x) for x in solver.xs],
+                [np.array(u) for u in solver.us], feet, support, np.array(impulse), np.array(dts), times,
+                builder, gains)
+
+
+def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None):
+    """Builds and solves a legged scenario with FDDP (warm-started from xs, us if given) → Plan."""
+    import locomo
+    from locomo import scenarios
+    from locomo.scenarios import legged
+
+    if name not in legged.SCENARIOS:
+        if name in scenarios.REGISTRY:
+            raise ValueError(f"scenario '{name}' has no robot to simulate "
+                             f"(legged scenarios: {', '.join(sorted(legged.SCENARIOS))})")
+        scenarios.build(name)  # the unknown-name error, with the closest names
+    robot_name, gait, params = legged.SCENARIOS[name]
+    sc = scenarios.build(name, **{k: v for k, v in (("dt", dt), ("knots", knots)) if v is not None})
+    solver = locomo.SolverFDDP(sc.problem)
+    if xs is not None:
+        if len(xs) != sc.problem.T + 1 or len(us) != sc.problem.T:
+            raise ValueError(f"the results file has {len(xs)} states; scenario '{name}' has "
+                             f"{sc.problem.T + 1} (was it solved with other --dt/--knots?)")
+        # one iteration from the stored solution: its gains (the file may not hold them)
+        solver.solve([np.asarray(x) for x in xs], [np.asarray(u) for u in us], 1)
+    else:
+        solver.solve(sc.init_xs, sc.init_us, sc.max_iter if max_iter is None else max_iter)
+    return from_solver(name, solver, legged.builder_for(robot_name))
