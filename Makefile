@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.deps-stamp
 
-.PHONY: demo test bench build clean
+.PHONY: demo test bench build clean mutation
 
 $(STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -26,6 +26,12 @@ test: build
 
 bench: build
 	$(PY) bench/run_all.py
+
+# Mutation testing (not in CI; ~1-2 min per mutant): a private copy of HEAD in a temporary folder is mutated,
+# rebuilt and tested one mutation at a time; results in tools/mutation/ (docs/testing.md).
+# MUTATION_ARGS passes options, e.g. MUTATION_ARGS="--stop-at 18:00" or "--only rk4-luu-cross-half".
+mutation: $(STAMP)
+	nice -n 19 $(PY) tools/mutation/run.py $(MUTATION_ARGS)
 
 clean:
 	rm -rf build
