@@ -115,3 +115,26 @@ def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None):
     else:
         solver.solve(sc.init_xs, sc.init_us, sc.max_iter if max_iter is None else max_iter)
     return from_solver(name, solver, legged.builder_for(robot_name))
+
+
+def standing_plan(robot_name, duration=0.1, dt=1e-2):
+    """A plan that stands still at the robot's reference configuration (all feet in contact, CoM held):
+    what the standing controller is tested on."""
+    import locomo
+    from locomo import robots
+    from locomo.scenarios import legged
+
+    robots.info(robot_name)
+    if not (np.isfinite(duration) and np.isfinite(dt) and 0 < dt <= duration <= 10):
+        raise ValueError(f"need 0 < dt ≤ duration ≤ 10 s, got dt={dt}, duration={duration}")
+    builder = legged.builder_for(robot_name)
+    x0 = builder.x_default
+    node = builder.support_node(dt, builder.feet, builder.com(x0))
+    n = int(round(duration / dt))
+    problem = locomo.ShootingProblem(x0, [node] * n, node)
+    solver = locomo.SolverFDDP(problem)
+    solver.solve([x0] * (n + 1), problem.quasi_static([x0] * n), 20)
+    name = next((k for k, v in legged.SCENARIOS.items() if v[0] == robot_name), None)
+    p = from_solver(name, solver, builder)
+    p.name = f"{robot_name}_standing"
+    return p

@@ -1,0 +1,173 @@
+"""locomo.sim: MuJoCo models generated from the Pinocchio models, controllers, MPC, `locomo simulate`."""
+import json
+
+import numpy as np
+import pytest
+
+import mujoco
+
+import locomo
+from locomo import cli, robots
+from locomo.sim import controllers, model as sim_model, plan as sim_plan, run as sim_run
+
+
+@pytest.fixture(scope="module")
+def trot_plan():
+    return sim_plan.solve_scenario("anymal_trot")
+
+
+@pytest.mark.parametrize("name", robots.names())
+def test_free_fall_parity(name):
+    """MuJoCo's forward dynamics of the generated model = locomo's (Pinocchio ABA with armature), free
+    floating, no contact, at random states and torques (iCub: 1e-7, its point-mass links get MuJoCo's
+    smallest inertia)."""
+    sim = sim_model.build(name)
+    m = sim.mj_model
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
+    d = mujoco.MjData(m)
+    robot = robots.load(name)
+    state = locomo.StateMultibody(robot)
+    actuation = locomo.Actuation.floating_base(state)
+    dam = locomo.DifferentialActionModelFreeFwdDynamics(state, actuation, locomo.CostSum(state, actuation.nu))
+    data = dam.createData()
+    rng = np.random.default_rng(3)
+    lo, hi = np.array(robot.lower_position_limit), np.array(robot.upper_position_limit)
+    worst = 0.0
+    for _ in range(3):
+        x = np.array(state.rand())
+        q = x[:robot.nq]
+        finite = np.isfinite(lo) & np.isfinite(hi) & (np.arange(robot.nq) >= 7)
+        q[finite] = rng.uniform(lo[finite], hi[finite])
+        x[:robot.nq] = q
+        x[robot.nq:] = rng.normal(size=robot.nv)
+        u = rng.normal(size=actuation.nu) * 5
+        dam.calc(data, x, u)
+        a = np.array(data.xout)
+        qpos, qvel = sim_model.to_mujoco(x, robot.nq)
+        d.qpos[:], d.qvel[:] = qpos, qvel
+        d.ctrl[:] = 0
+        d.qfrc_applied[:] = 0
+        d.qfrc_applied[6:] = u
+        mujoco.mj_forward(m, d)
+        a_mj = sim_model.acceleration_from_mujoco(qpos, qvel, d.qacc)
+        worst = max(worst, np.abs(a - a_mj).max() / max(1.0, np.abs(a).max()))
+        # the state conversion goes both ways
+        assert np.allclose(sim_model.from_mujoco(qpos, qvel), x, atol=1e-12) or \
+            np.allclose(state.diff(x, sim_model.from_mujoco(qpos, qvel)), 0, atol=1e-12)
+    assert worst <= (1e-7 if name == "icub" else 1e-9), worst
+
+
+@pytest.mark.parametrize("name", ["anymal", "solo12", "talos_legs"])
+def test_feet_touch_the_floor_at_x0(name):
+    sim = sim_model.build(name)
+    d = mujoco.MjData(sim.mj_model)
+    robot = robots.load(name)
+    x0 = np.concatenate([robot.reference_configuration(robots.info(name).reference), np.zeros(robot.nv)])
+    d.qpos[:], d.qvel[:] = sim_model.to_mujoco(x0, robot.nq)
+    mujoco.mj_forward(sim.mj_model, d)
+    floor = mujoco.mj_name2id(sim.mj_model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    for foot in robots.feet(name):
+        geom = mujoco.mj_name2id(sim.mj_model, mujoco.mjtObj.mjOBJ_GEOM, f"{foot}_geom")
+        distance = mujoco.mj_geomDistance(sim.mj_model, d, floor, geom, 1.0, None)
+        assert abs(distance) < 1e-6, (foot, distance)
+    assert max(abs(v) for v in sim.foot_offsets.values()) < 1e-3
+
+
+def test_policy_sign_matches_a_resolve():
+    """The Riccati policy predicts the re-solved control from a perturbed start (LQR: exact)."""
+    model = locomo.ActionModelLQR.random(12, 6, seed=0)
+    x0 = np.zeros(12)
+    problem = locomo.ShootingProblem(x0, [model] * 20, model)
+    solver = locomo.SolverDDP(problem)
+    solver.solve([x0] * 21, [np.zeros(6)] * 20, 10)
+    dx = np.random.default_rng(0).normal(size=12) * 1e-2
+    predicted = controllers.policy(solver, 0, x0 + dx)
+    problem2 = locomo.ShootingProblem(x0 + dx, [model] * 20, model)
+    solver2 = locomo.SolverDDP(problem2)
+    solver2.solve([x0 + dx] * 21, [np.zeros(6)] * 20, 10)
+    assert np.allclose(predicted, solver2.us[0], atol=1e-8), (predicted, solver2.us[0])
+    assert np.abs(predicted - solver.us[0]).max() > 1e-4  # the feedback does something
+
+
+def test_standing_robot_stays_up():
+    """The standing controller (joint PD around the final state + the torques that hold it still) keeps
+    ANYmal and Talos' legs standing still 0.5 s past a short standing plan."""
+    for name in ("anymal", "talos_legs"):
+        plan = sim_plan.standing_plan(name, duration=0.1, dt=0.01)
+        arrays, summary = sim_run.simulate(plan, "pd", duration=0.6)
+        assert not summary["fell"], summary
+        assert summary["final_base_error_m"] < 5e-3, summary
+        assert summary["max_slip_m"] < 5e-3, summary
+        assert summary["max_torque_ratio"] < 1.0
+        assert np.abs(arrays["xs_sim"][-1][plan.state.nq:]).max() < 0.05  # at rest
+
+
+def test_trot_under_mpc(trot_plan):
+    """A trot executes under MPC without falling and ends near the plan; open loop, the same plan falls."""
+    arrays, summary = sim_run.simulate(trot_plan, "mpc", duration=trot_plan.duration + 0.2)
+    assert not summary["fell"], summary
+    assert summary["final_base_error_m"] < 0.03, summary
+    assert summary["max_torque_ratio"] < 1.0
+    assert summary["mpc_ticks"] == round((trot_plan.duration + 0.2) / 0.01)  # one per 10 ms node
+    assert arrays["xs_sim"].shape == arrays["xs_plan"].shape
+    # the base moved forward with the plan
+    planned = trot_plan.xs[-1][0] - trot_plan.xs[0][0]
+    assert planned > 0.05
+    assert abs(arrays["xs_sim"][-1][0] - arrays["xs_sim"][0][0] - planned) < 0.01
+
+
+def test_open_loop_trot_falls(trot_plan):
+    _, summary = sim_run.simulate(trot_plan, "open-loop", duration=trot_plan.duration + 0.5)
+    assert summary["fell"]
+    assert summary["fell_reason"] in ("tilt", "base height")
+
+
+def test_bad_input(trot_plan):
+    with pytest.raises(ValueError, match="controller"):
+        sim_run.simulate(trot_plan, "lqg", duration=0.1)
+    with pytest.raises(ValueError, match="duration"):
+        sim_run.simulate(trot_plan, "pd", duration=-1.0)
+    with pytest.raises(ValueError, match="duration"):
+        sim_run.simulate(trot_plan, "pd", duration=float("nan"))
+    with pytest.raises(ValueError, match="unknown robot"):
+        sim_model.build("anymall")
+    with pytest.raises(ValueError, match="x0"):
+        sim_model.build("anymal", np.zeros(3))
+    with pytest.raises(ValueError, match="timestep"):
+        sim_model.build("anymal", timestep=0.0)
+    with pytest.raises(ValueError, match="no robot"):
+        sim_plan.solve_scenario("cartpole")
+    with pytest.raises(ValueError, match="unknown scenario"):
+        sim_plan.solve_scenario("anymal_trott")
+
+
+def run_cli(argv, capsys):
+    rc = cli.main(argv)
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_cli_bad_input(tmp_path, capsys):
+    for argv, needle in ((["simulate", "anymal_trott"], "unknown scenario"),
+                         (["simulate", "cartpole"], "no robot"),
+                         (["simulate", "anymal_trot", "--duration", "-2"], "--duration"),
+                         (["simulate", "anymal_trot", "--duration", "1e9"], "--duration"),
+                         (["simulate", str(tmp_path / "missing.npz")], "not found")):
+        rc, out, err = run_cli(argv, capsys)
+        assert rc == 2, (argv, err)
+        assert needle in err and len(err.strip().splitlines()) == 1, err
+    rc, _, err = run_cli(["simulate", "anymal_trot", "--controller", "lqg"], capsys)
+    assert rc == 2 and "invalid choice" in err
+
+
+def test_cli_simulates_a_results_file(tmp_path, capsys):
+    """`locomo solve` then `locomo simulate RESULTS.npz`: a report in JSON next to the arrays."""
+    assert cli.main(["solve", "anymal_trot", "--quiet", "--out", str(tmp_path)]) == 0
+    rc, out, err = run_cli(["simulate", str(tmp_path / "anymal_trot.npz"), "--controller", "pd",
+                            "--duration", "0.3", "--out", str(tmp_path), "--no-plots"], capsys)
+    assert rc == 0, err
+    report = json.loads((tmp_path / "anymal_trot_sim_pd.json").read_text())
+    assert report["controller"] == "pd" and report["simulated_s"] == pytest.approx(0.3)
+    assert not report["fell"] and report["max_base_error_m"] < 0.05
+    arrays, summary = locomo.results.load(tmp_path / "anymal_trot_sim_pd.npz")
+    assert arrays["xs_sim"].shape[1] == 37 and summary["run_id"] == report["run_id"]
