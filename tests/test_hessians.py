@@ -17,7 +17,7 @@ from test_core_derivatives import ACTIVATIONS, rich_costs_model
 from test_multibody_dynamics import impulse_model
 from test_multibody_residuals import aim_costs_near, contact_model, kinematic_residuals, setup
 
-TOL = 1e-6  # observed max relative errors 1e-11 … 3e-9 (central differences, eps = 1e-6)
+TOL = 1e-6  # observed max relative errors ≤ 7e-8 (central differences, eps = 1e-6)
 INTEGRATORS = {"euler": locomo.IntegratedActionModelEuler, "rk4": locomo.IntegratedActionModelRK4}
 
 
