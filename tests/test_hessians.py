@@ -38,6 +38,18 @@ def free_model(name):
     return locomo.DifferentialActionModelFreeFwdDynamics(state, actuation, costs), state, costs
 
 
+def add_activation_kinds(costs, state, foot):
+    """Multibody residuals under non-unit activations: weighted (the stacked rows √(w Arrᵢᵢ) R),
+    weighted barrier, and smooth abs (a dense Arr)."""
+    nu = costs.nu
+    costs.add("weighted_com", locomo.ResidualCoMPosition(state, np.random.randn(3), nu), 0.7,
+              locomo.ActivationWeightedQuadratic(np.array([1.0, 2.5, 4.0])))
+    costs.add("barrier_foot", locomo.ResidualFrameTranslation(state, foot, np.zeros(3), nu), 2.0,
+              locomo.ActivationWeightedQuadraticBarrier(-0.2 * np.ones(3), 0.2 * np.ones(3), np.array([3.0, 1.0, 2.0])))
+    costs.add("smooth_momentum", locomo.ResidualCentroidalMomentum(state, np.random.randn(6), nu), 0.3,
+              locomo.ActivationSmoothAbs(6))
+
+
 def differential(kind):
     """(differential model, x, u): cost sums with every residual and activation kind."""
     if kind == "cartpole":
@@ -45,6 +57,7 @@ def differential(kind):
         return model, model.state.rand(), np.random.randn(1)
     build, robot = kind.split("-")
     model, state, costs = (contact_model if build == "contact" else free_model)(robot)
+    add_activation_kinds(costs, state, robots.feet(robot)[-1])
     x = state.rand()
     aim_costs_near(costs, x)
     return model, x, np.random.randn(model.nu)
