@@ -99,7 +99,7 @@ def test_standing_robot_stays_up():
         assert summary["final_base_error_m"] < 5e-3, summary
         assert summary["max_slip_m"] < 5e-3, summary
         assert summary["max_torque_ratio"] < 1.0
-        assert np.abs(arrays["xs_sim"][-1][plan.state.nq:]).max() < 0.05  # at rest
+        assert np.abs(arrays["xs"][-1][plan.state.nq:]).max() < 0.05  # at rest
 
 
 def test_trot_under_mpc(trot_plan):
@@ -109,11 +109,11 @@ def test_trot_under_mpc(trot_plan):
     assert summary["final_base_error_m"] < 0.03, summary
     assert summary["max_torque_ratio"] < 1.0
     assert summary["mpc_ticks"] == round((trot_plan.duration + 0.2) / 0.01)  # one per 10 ms node
-    assert arrays["xs_sim"].shape == arrays["xs_plan"].shape
+    assert arrays["xs"].shape == arrays["xs_plan"].shape
     # the base moved forward with the plan
     planned = trot_plan.xs[-1][0] - trot_plan.xs[0][0]
     assert planned > 0.05
-    assert abs(arrays["xs_sim"][-1][0] - arrays["xs_sim"][0][0] - planned) < 0.01
+    assert abs(arrays["xs"][-1][0] - arrays["xs"][0][0] - planned) < 0.01
 
 
 def test_open_loop_trot_falls(trot_plan):
@@ -170,4 +170,4 @@ def test_cli_simulates_a_results_file(tmp_path, capsys):
     assert report["controller"] == "pd" and report["simulated_s"] == pytest.approx(0.3)
     assert not report["fell"] and report["max_base_error_m"] < 0.05
     arrays, summary = locomo.results.load(tmp_path / "anymal_trot_sim_pd.npz")
-    assert arrays["xs_sim"].shape[1] == 37 and summary["run_id"] == report["run_id"]
+    assert arrays["xs"].shape[1] == 37 and summary["run_id"] == report["run_id"]

@@ -258,6 +258,7 @@ def build(robot_name, x0=None, timestep=TIMESTEP, mu=FRICTION):
     world = ET.SubElement(root, "worldbody")
     ET.SubElement(world, "geom", name="floor", type="plane", size="0 0 1", pos=_fmt([0, 0, floor]),
                   contype="1", conaffinity="1", condim="3")
+    ET.SubElement(world, "light", pos=_fmt([x0[0], x0[1], floor + 3]), dir="0 0 -1", directional="true")
     bodies = {0: world}
     foot_by_joint = {}
     for f, (j, shape) in feet.items():
@@ -289,6 +290,12 @@ def build(robot_name, x0=None, timestep=TIMESTEP, mu=FRICTION):
             ET.SubElement(body, "geom", name=f"{f}_geom", type=kind, size=_fmt(size), pos=_fmt(P.translation),
                           quat=_fmt(_quat_wxyz(P.rotation)), contype="1", conaffinity="0",
                           condim="3", rgba="0.8 0.3 0.2 1")
+    # visual only (no collision, no mass): a capsule from each body to each child body
+    for jid in range(2, model.njoints):
+        p = np.asarray(model.jointPlacements[jid].translation)
+        if np.linalg.norm(p) > 1e-3:
+            ET.SubElement(bodies[model.parents[jid]], "geom", type="capsule", size="0.015",
+                          fromto=_fmt(np.concatenate([np.zeros(3), p])), rgba="0.3 0.4 0.6 1", group="1")
     for f in info.feet:
         fid = model.getFrameId(f)
         frame = model.frames[fid]

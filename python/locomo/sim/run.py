@@ -151,8 +151,8 @@ def simulate(plan, controller="mpc", duration=None, sim_model=None, record_every
                        mpc_ticks=len(ticks), mpc_period_s=ctrl.period, mpc_horizon_nodes=ctrl.H,
                        mpc_max_iter=ctrl.max_iter, mpc_statuses=dict(ctrl.statuses),
                        mpc_iterations_mean=float(np.mean(ctrl.iterations)))
-    arrays = {"t": np.array(rec_t), "xs_sim": np.array(rec_x), "xs_plan": np.array(rec_ref),
-              "us_sim": np.array(rec_u) if rec_u else np.zeros((0, sim_model.nu))}
+    arrays = {"t": np.array(rec_t), "xs": np.array(rec_x), "xs_plan": np.array(rec_ref),
+              "us": np.array(rec_u) if rec_u else np.zeros((0, sim_model.nu))}
     if hasattr(ctrl, "tick_ms"):
         arrays["mpc_tick_ms"] = np.array(ctrl.tick_ms)
     return arrays, summary
