@@ -38,7 +38,8 @@ sys.path.insert(0, str(HERE))
 from mutations import MUTATIONS  # noqa: E402
 
 # Fast, targeted tests first: most mutants die in the first seconds; the rest of the suite follows.
-TEST_ORDER = ["tests/test_hessians.py", "tests/test_core_derivatives.py", "tests/test_solvers.py",
+TEST_ORDER = ["tests/test_hessians.py", "tests/test_riccati_reference.py", "tests/test_core_derivatives.py",
+              "tests/test_solvers.py",
               "tests/test_multibody_dynamics.py", "tests/test_multibody_residuals.py", "tests"]
 
 
@@ -237,6 +238,7 @@ def main():
     ap.add_argument("--only", nargs="*", help="mutation ids")
     ap.add_argument("--rerun", action="store_true", help="run again mutations already in the results")
     ap.add_argument("--limit", type=int, default=0, help="at most this many mutants")
+    ap.add_argument("--max-priority", type=int, default=9, help="only mutations of priority ≤ this")
     ap.add_argument("--stop-at", help="HH:MM (local time): start no new mutant after it")
     ap.add_argument("--list", action="store_true", help="list the mutations and check they apply to HEAD")
     ap.add_argument("--prepare", action="store_true", help="only make and build the copy")
@@ -274,7 +276,8 @@ def main():
         sys.exit(f"the unmutated suite does not pass in the copy ({status}, {failed}):\n{out[-3000:]}")
     log(f"baseline: suite passes in {secs:.0f} s")
 
-    todo = [m for m in MUTATIONS if (not args.only or m["id"] in args.only)
+    todo = [m for m in MUTATIONS
+            if (not args.only or m["id"] in args.only) and m.get("priority", 2) <= args.max_priority
             and (args.rerun or m["id"] not in results or results[m["id"]]["key"] != mutation_key(m))]
     todo.sort(key=lambda m: (m.get("priority", 2), m["file"]))  # grouped by file: fewer rebuilds
     if args.limit:
