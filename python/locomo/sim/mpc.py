@@ -38,13 +38,14 @@ class MPC(Controller):
         models = list(plan.problem.running_models) + [plan.problem.terminal_model]
         xs = list(plan.xs)
         us = list(plan.us)
-        dts = list(plan.dts) + [dt]
+        terminal_impulse = hasattr(plan.problem.terminal_model, "impulses")  # the biped walk ends on a touchdown
+        dts = list(plan.dts) + [0.0 if terminal_impulse else dt]
         x_end = np.asarray(plan.xs[-1])
         standing_nodes = int(math.ceil(max(duration - plan.duration, 0.0) / dt)) + self.H + 2
         builder = plan.builder
         stand = builder.support_node(dt, plan.feet, builder.com(x_end))
         u_stand = np.asarray(stand.quasi_static(stand.createData(), x_end))
-        us.append(u_stand)                     # the terminal node, now a running one
+        us.append(np.zeros(0) if terminal_impulse else u_stand)   # the terminal node, now a running one
         for _ in range(standing_nodes):
             models.append(stand)
             xs.append(x_end)
@@ -57,7 +58,8 @@ class MPC(Controller):
         self.start = None       # first node of the current window
         self.solver = None
         self.next_tick = 0.0
-        self.tick_ms = []
+        self.tick_ms = []       # per tick: window problem + warm start + solve
+        self.build_ms = []      # of which building the window problem
         self.iterations = []
         self.statuses = {}
 
@@ -78,6 +80,7 @@ class MPC(Controller):
         t0 = time.perf_counter()
         s = self.node_at(t)
         problem, end = self.window_problem(x, s)
+        self.build_ms.append(1e3 * (time.perf_counter() - t0))
         n = end - s
         if self.solver is None:
             init_xs = [np.asarray(v) for v in self.ref_xs[s:end + 1]]

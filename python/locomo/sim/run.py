@@ -148,7 +148,7 @@ def simulate(plan, controller="mpc", duration=None, sim_model=None, record_every
     if hasattr(ctrl, "tick_ms") and ctrl.tick_ms:
         ticks = np.array(ctrl.tick_ms)
         summary.update(mpc_solve_ms_median=float(np.median(ticks)), mpc_solve_ms_max=float(ticks.max()),
-                       mpc_ticks=len(ticks), mpc_period_s=ctrl.period, mpc_horizon_nodes=ctrl.H,
+                       mpc_build_ms_median=float(np.median(ctrl.build_ms)), mpc_ticks=len(ticks), mpc_period_s=ctrl.period, mpc_horizon_nodes=ctrl.H,
                        mpc_max_iter=ctrl.max_iter, mpc_statuses=dict(ctrl.statuses),
                        mpc_iterations_mean=float(np.mean(ctrl.iterations)))
     arrays = {"t": np.array(rec_t), "xs": np.array(rec_x), "xs_plan": np.array(rec_ref),
