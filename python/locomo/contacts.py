@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from typing import Iterable, NamedTuple, Sequence
 
@@ -313,23 +312,9 @@ class ContactSequence:
 
     def save(self, path):
         """Writes the sequence as JSON atomically (temporary file in the same folder, then rename)."""
-        path = os.fspath(path)
-        folder = os.path.dirname(os.path.abspath(path))
-        tmp = None
-        try:
-            fd, tmp = tempfile.mkstemp(prefix=".contact_sequence.", suffix=".json.tmp", dir=folder)
-            with os.fdopen(fd, "w") as f:
-                json.dump(self.to_dict(), f, indent=1)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-            tmp = None
-        except OSError as e:
-            raise ContactSequenceError(f"can't write the contact sequence to '{path}': {e.strerror or e}") from e
-        finally:
-            if tmp is not None and os.path.exists(tmp):
-                os.unlink(tmp)
-        return path
+        from ._files import atomic_write_json
+
+        return atomic_write_json(path, self.to_dict(), ContactSequenceError, "contact sequence")
 
     @classmethod
     def load(cls, path, robot=None) -> "ContactSequence":

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 
 import numpy as np
 from scipy.special import logsumexp
@@ -159,24 +158,14 @@ class FeasibilityModel:
 
     def save(self, path):
         """Writes the model as JSON atomically (temporary file in the target folder, then rename)."""
+        from .._files import atomic_write_json
+
         path = os.fspath(path)
-        folder = os.path.dirname(os.path.abspath(path))
-        tmp = None
         try:
-            os.makedirs(folder, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=".feasibility.", suffix=".json.tmp", dir=folder)
-            with os.fdopen(fd, "w") as f:
-                json.dump(self.to_dict(), f, indent=1, allow_nan=False)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-            tmp = None
+            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         except OSError as e:
-            raise FeasibilityModelError(f"can't write the model to '{path}': {e.strerror or e}") from e
-        finally:
-            if tmp is not None and os.path.exists(tmp):
-                os.unlink(tmp)
-        return path
+            raise FeasibilityModelError(f"can't create the folder of '{path}': {e.strerror or e}") from e
+        return atomic_write_json(path, self.to_dict(), FeasibilityModelError, "model")
 
     @classmethod
     def load_file(cls, path) -> "FeasibilityModel":

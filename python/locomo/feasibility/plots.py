@@ -4,7 +4,6 @@ and the sample clouds."""
 from __future__ import annotations
 
 import os
-import tempfile
 
 import numpy as np
 
@@ -25,16 +24,9 @@ def _figure():
 
 def _save(fig, path):
     """Atomic: a temporary file in the same folder, then rename."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".plot.", suffix=".png", dir=folder)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110, format="png")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    from .._files import atomic_write
+
+    return atomic_write(path, lambda f: fig.savefig(f, dpi=110, format="png"), binary=True, what="plot")
 
 
 def _gmm_marginal_logpdf(model, dims, pts):
