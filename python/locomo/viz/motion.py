@@ -205,10 +205,30 @@ def _level(path, arrays, summary, kind, prefix, label):
     return level
 
 
+def _simulated_aliases(arrays, summary):
+    """locomo.sim's names (t, xs_sim, xs_plan, us_sim; friction_mu in the summary) → the schema's."""
+    arrays = dict(arrays)
+    if "xs_sim" in arrays:
+        arrays["xs"] = arrays["xs_sim"]
+    if "t" in arrays and "time" not in arrays:
+        arrays["time"] = arrays["t"]
+    if "us_sim" in arrays:
+        arrays["us"] = arrays["us_sim"]
+    if "xs_plan" in arrays:
+        arrays["plan_xs"] = arrays["xs_plan"]
+        if arrays.get("time") is not None:
+            arrays.setdefault("plan_time", arrays["time"])
+    if "friction_coefficient" not in arrays and summary.get("friction_mu") is not None:
+        arrays["friction_coefficient"] = np.array(float(summary["friction_mu"]))
+    return arrays
+
+
 def load_motion(path) -> Motion:
     """Reads and checks a results file → :class:`Motion` (ResultsError for bad or foreign files)."""
     arrays, summary = results.load(path)
-    kind = _str(arrays.get("kind")) or summary.get("kind") or "whole_body"
+    kind = _str(arrays.get("kind")) or summary.get("kind") or ("simulated" if "xs_sim" in arrays else "whole_body")
+    if kind == "simulated":
+        arrays = _simulated_aliases(arrays, summary)
     if kind not in KINDS:
         _fail(path, f"kind '{kind}' is not one of {', '.join(KINDS)}")
     name = summary.get("scenario") or summary.get("name") or str(path).rsplit("/", 1)[-1].rsplit(".", 1)[0]
@@ -217,9 +237,12 @@ def load_motion(path) -> Motion:
     elif kind == "admm":
         levels = [_level(path, arrays, summary, "whole_body", "", "whole body"),
                   _level(path, arrays, summary, "centroidal", "centroidal_", "centroidal")]
+    elif kind == "simulated":
+        levels = [_level(path, arrays, summary, "whole_body", "", "simulated")]
+        if "plan_xs" in arrays:
+            levels.append(_level(path, arrays, summary, "whole_body", "plan_", "plan"))
     else:
-        levels = [_level(path, arrays, summary, "whole_body", "", "simulated" if kind == "simulated"
-                         else "whole body")]
+        levels = [_level(path, arrays, summary, "whole_body", "", "whole body")]
     history = {}
     for key in HISTORY:
         value = _array(path, arrays, "history_" + key, (None,))

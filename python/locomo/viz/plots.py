@@ -231,9 +231,13 @@ def plot_summary(motion):
         d.set(xlabel="time (s)", ylabel="N m", title="joint torques (red: ± smallest limit)")
     else:
         d.text(0.5, 0.5, "no joint torques", ha="center", transform=d.transAxes)
-    if plot_momentum(motion, e) is None and motion.levels[0].angular_momentum is None:
+    if any(lv.angular_momentum is not None for lv in motion.levels):
+        plot_momentum(motion, e)
+    else:
         e.text(0.5, 0.5, "no angular momentum", ha="center", transform=e.transAxes)
-    if plot_convergence(motion, f) is None:
+    if any(len(v) for v in motion.history.values()):
+        plot_convergence(motion, f)
+    else:
         f.text(0.5, 0.5, "no solver history", ha="center", transform=f.transAxes)
     s = motion.summary
     title = f"{motion.name} ({motion.kind.replace('_', '-')})"

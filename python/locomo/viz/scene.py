@@ -73,7 +73,7 @@ def _cache_dir():
 
 
 def _reduced_mesh(geometry_object):
-    """(vertices, faces) of a visual geometry in its own frame; big meshes decimated (and cached)."""
+    """(vertices, faces) of a visual geometry in its own frame, big meshes decimated."""
     import coal
 
     geom = geometry_object.geometry
@@ -83,25 +83,10 @@ def _reduced_mesh(geometry_object):
         return sphere_mesh(geom.radius)
     if isinstance(geom, (coal.Cylinder, coal.Capsule)):
         return frustum_mesh(geom.radius, geom.radius, -geom.halfLength, geom.halfLength)
-    if not hasattr(geom, "num_tris"):
+    if not hasattr(geom, "num_tris") or geom.num_tris == 0:
         return None
-    key = None
-    path = geometry_object.meshPath
-    if path and os.path.isfile(path):
-        st = os.stat(path)
-        key = hashlib.sha1(json.dumps([path, st.st_size, st.st_mtime_ns, list(map(float, geometry_object.meshScale)),
-                                       MAX_TRIANGLES]).encode()).hexdigest()
-        cached = os.path.join(_cache_dir(), key + ".npz")
-        if os.path.isfile(cached):
-            try:
-                with np.load(cached, allow_pickle=False) as f:
-                    return f["vertices"], f["faces"]
-            except Exception:  # a broken cache file: rebuild it
-                pass
     vertices = np.asarray(geom.vertices(), dtype=float)
     faces = np.array([[geom.tri_indices(k)[i] for i in range(3)] for k in range(geom.num_tris)], dtype=np.int64)
-    if len(faces) == 0:
-        return None
     # weld duplicate vertices (mesh files often repeat them per face), then decimate
     vertices, inverse = np.unique(np.round(vertices, 7), axis=0, return_inverse=True)
     faces = inverse.reshape(-1)[faces]
@@ -111,17 +96,55 @@ def _reduced_mesh(geometry_object):
         # quadric edge collapse (Garland & Heckbert 1997); meshes with borders may stop above the target
         vertices, faces = fast_simplification.simplify(vertices.astype(np.float32), faces,
                                                        target_reduction=1 - MAX_TRIANGLES / len(faces))
-    vertices, faces = np.asarray(vertices, dtype=np.float32), np.asarray(faces, dtype=np.uint32)
-    if key is not None:
-        try:
-            os.makedirs(_cache_dir(), exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=_cache_dir(), suffix=".tmp")
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, vertices=vertices, faces=faces)
-            os.replace(tmp, os.path.join(_cache_dir(), key + ".npz"))
-        except OSError:
-            pass  # no cache: slower next time, same result
     return vertices, faces
+
+
+def _robot_meshes(robot_name, model, kept_joints, urdf, package_dir):
+    """[(name, parent joint name, placement in the joint (4×4), vertices, faces, color)] of the visual
+    geometries on the kept joints. Parsing and decimating the meshes takes seconds: the result is cached
+    on disk per robot (keyed by the URDF file, the mesh files and MAX_TRIANGLES)."""
+    import pinocchio as pin
+
+    st = os.stat(urdf)
+    key = hashlib.sha1(json.dumps([robot_name, urdf, st.st_size, st.st_mtime_ns, sorted(kept_joints),
+                                   MAX_TRIANGLES, 2]).encode()).hexdigest()
+    cached = os.path.join(_cache_dir(), f"{robot_name}-{key[:16]}.npz")
+    if os.path.isfile(cached):
+        try:
+            with np.load(cached, allow_pickle=False) as f:
+                v_split, f_split = np.cumsum(f["n_vertices"])[:-1], np.cumsum(f["n_faces"])[:-1]
+                return list(zip(map(str, f["names"]), map(str, f["joints"]), f["placements"],
+                                np.split(f["vertices"], v_split), np.split(f["faces"], f_split),
+                                map(int, f["colors"])))
+        except Exception:  # a broken cache file: rebuild it
+            pass
+    visual = pin.buildGeomFromUrdf(model, urdf, pin.GeometryType.VISUAL, package_dirs=[package_dir])
+    meshes = []
+    for g in visual.geometryObjects:
+        joint = model.names[g.parentJoint]
+        if g.parentJoint != 0 and joint not in kept_joints:
+            continue  # on a removed subtree (talos_legs' torso)
+        mesh = _reduced_mesh(g)
+        if mesh is None:
+            continue
+        rgba = np.clip(np.asarray(g.meshColor, dtype=float), 0, 1)
+        color = ROBOT_COLOR if np.allclose(rgba[:3], rgba[0]) and rgba[0] > 0.6 else \
+            int(rgba[0] * 255) << 16 | int(rgba[1] * 255) << 8 | int(rgba[2] * 255)
+        meshes.append((g.name, joint, g.placement.homogeneous, np.asarray(mesh[0], dtype=np.float32),
+                       np.asarray(mesh[1], dtype=np.uint32), color))
+    try:
+        os.makedirs(_cache_dir(), exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=_cache_dir(), suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, names=np.array([m[0] for m in meshes]), joints=np.array([m[1] for m in meshes]),
+                     placements=np.array([m[2] for m in meshes]).reshape(-1, 4, 4),
+                     n_vertices=np.array([len(m[3]) for m in meshes]), n_faces=np.array([len(m[4]) for m in meshes]),
+                     vertices=np.vstack([m[3] for m in meshes]).reshape(-1, 3),
+                     faces=np.vstack([m[4] for m in meshes]).reshape(-1, 3), colors=np.array([m[5] for m in meshes]))
+        os.replace(tmp, cached)
+    except (OSError, ValueError):
+        pass  # no cache: slower next time, same result
+    return meshes
 
 
 class RobotGeometry:
@@ -140,9 +163,7 @@ class RobotGeometry:
         package_dir = os.path.dirname(os.path.dirname(root))
         self.model = pin.buildModelFromUrdf(urdf, pin.JointModelFreeFlyer()) if spec.floating_base \
             else pin.buildModelFromUrdf(urdf)
-        self.visual = pin.buildGeomFromUrdf(self.model, urdf, pin.GeometryType.VISUAL, package_dirs=[package_dir])
         self.data = self.model.createData()
-        self.visual_data = pin.GeometryData(self.visual)
         srdf = os.path.join(root, spec.srdf)
         q_full = pin.neutral(self.model)
         if os.path.isfile(srdf):
@@ -152,7 +173,6 @@ class RobotGeometry:
         self.q_full = q_full
         # locomo's q (its own, maybe reduced, model) → the full model's q, joint by joint
         self.q_map = []
-        kept = set()
         start = 0
         for name in self.robot.joint_names:
             if not self.model.existJointName(name):
@@ -160,21 +180,11 @@ class RobotGeometry:
             jid = self.model.getJointId(name)
             nq = self.model.joints[jid].nq
             self.q_map.append((start, self.model.joints[jid].idx_q, nq))
-            kept.add(jid)
             start += nq
         if start != self.robot.nq:
             raise ResultsError(f"robot '{robot_name}': joints give nq {start}, the robot has {self.robot.nq}")
-        self.meshes = []  # (geometry index, name, vertices, faces, color)
-        for i, g in enumerate(self.visual.geometryObjects):
-            if g.parentJoint != 0 and g.parentJoint not in kept:
-                continue  # on a removed subtree (talos_legs' torso)
-            mesh = _reduced_mesh(g)
-            if mesh is None:
-                continue
-            rgba = np.clip(np.asarray(g.meshColor, dtype=float), 0, 1)
-            color = ROBOT_COLOR if np.allclose(rgba[:3], rgba[0]) and rgba[0] > 0.85 else \
-                int(rgba[0] * 255) << 16 | int(rgba[1] * 255) << 8 | int(rgba[2] * 255)
-            self.meshes.append((i, g.name, mesh[0], mesh[1], color))
+        self.meshes = _robot_meshes(robot_name, self.model, set(self.robot.joint_names), urdf, package_dir)
+        self._joint_ids = [self.model.getJointId(m[1]) if m[1] != "universe" else 0 for m in self.meshes]
 
     def full_q(self, q):
         out = self.q_full.copy()
@@ -183,12 +193,11 @@ class RobotGeometry:
         return out
 
     def placements(self, q):
-        """World placements (4×4) of the kept meshes at locomo configuration q."""
+        """World placements (4×4) of the meshes at locomo configuration q."""
         import pinocchio as pin
 
         pin.forwardKinematics(self.model, self.data, self.full_q(q))
-        pin.updateGeometryPlacements(self.model, self.data, self.visual, self.visual_data)
-        return [self.visual_data.oMg[i].homogeneous for i, *_ in self.meshes]
+        return [self.data.oMi[j].homogeneous @ m[2] for j, m in zip(self._joint_ids, self.meshes)]
 
     def frame_positions(self, q, frames):
         import pinocchio as pin
@@ -219,8 +228,22 @@ def _rotation_z_to(d):
     return np.eye(3) + s * K + (1 - c) * K @ K  # Rodrigues
 
 
+def _import_meshcat():
+    """meshcat, without the deprecation warning its (unused here) ZeroMQ server module raises on import."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import meshcat
+        import meshcat.animation  # noqa: F401
+        import meshcat.commands  # noqa: F401
+        import meshcat.geometry  # noqa: F401
+    return meshcat
+
+
 class _Scene:
     def __init__(self):
+        _import_meshcat()
         import meshcat.animation as animation
 
         self.commands = []
@@ -292,7 +315,10 @@ def _node_of_state(level, i):
     return min(i, len(level.time) - 2)
 
 
-def _draw_level(scene, level, prefix, offset, geometry_cache):
+_GEOMETRIES = {}  # robot name → RobotGeometry, for the process
+
+
+def _draw_level(scene, level, prefix, offset):
     t0 = float(level.time[0])
     frames = _frames(level)
     times = level.time[frames] - t0
@@ -301,14 +327,14 @@ def _draw_level(scene, level, prefix, offset, geometry_cache):
     com = level.com
     contact_pos = level.contact_positions
     if level.kind == "whole_body":
-        robot = geometry_cache.get(level.robot)
+        robot = _GEOMETRIES.get(level.robot)
         if robot is None:
-            robot = geometry_cache[level.robot] = RobotGeometry(level.robot)
+            robot = _GEOMETRIES[level.robot] = RobotGeometry(level.robot)
         nq = robot.robot.nq
-        for i, name, v, f, color in robot.meshes:
+        for name, _, _, v, f, color in robot.meshes:
             scene.mesh((prefix, "robot", name), v, f, color)
         for k, t in zip(frames, times):
-            for (i, name, *_), M in zip(robot.meshes, robot.placements(level.xs[k, :nq])):
+            for (name, *_), M in zip(robot.meshes, robot.placements(level.xs[k, :nq])):
                 scene.key((prefix, "robot", name), t, M[:3, 3] + shift, _quaternion(M[:3, :3]))
         if level.contact_frames:
             contact_pos = np.array([robot.frame_positions(level.xs[k, :nq], level.contact_frames)
@@ -373,13 +399,12 @@ def _draw_level(scene, level, prefix, offset, geometry_cache):
 def build_scene(motion):
     """The meshcat commands (base64 msgpack, in order) and camera of a motion's animation."""
     scene = _Scene()
-    cache = {}
     bounds = []
     heights = []
     offset = np.zeros(3)
     for n, level in enumerate(motion.levels):
         prefix = level.label.replace(" ", "_")
-        pts, height = _draw_level(scene, level, prefix, offset, cache)
+        pts, height = _draw_level(scene, level, prefix, offset)
         bounds.append(pts)
         heights.append(height)
         if len(pts):
@@ -453,7 +478,7 @@ window.locomoReady = true;
 
 
 def viewer_js():
-    import meshcat
+    meshcat = _import_meshcat()
 
     path = os.path.join(os.path.dirname(meshcat.__file__), "viewer", "dist", "main.min.js")
     with open(path, encoding="utf-8") as f:
