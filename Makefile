@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.deps-stamp
 
-.PHONY: demo test bench build clean mutation
+.PHONY: demo test bench build clean mutation feasibility-models
 
 $(STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -32,6 +32,12 @@ bench: build
 # MUTATION_ARGS passes options, e.g. MUTATION_ARGS="--stop-at 18:00" or "--only rk4-luu-cross-half".
 mutation: $(STAMP)
 	nice -n 19 $(PY) tools/mutation/run.py $(MUTATION_ARGS)
+
+# The shipped feasibility models (docs/feasibility.md): ~5 min on 2 cores; copy results/feasibility/*.json
+# to python/locomo/feasibility/models/ to ship new ones.
+feasibility-models: build
+	nice -n 10 $(PY) -m locomo feasibility learn talos --out results/feasibility
+	nice -n 10 $(PY) -m locomo feasibility learn anymal --out results/feasibility
 
 clean:
 	rm -rf build
