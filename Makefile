@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.deps-stamp
 
-.PHONY: demo test bench build clean mutation feasibility-models
+.PHONY: demo test bench build clean mutation feasibility-models browser
 
 $(STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -21,8 +21,12 @@ build: $(STAMP)
 demo: build
 	$(PY) -m locomo.demo
 
-test: build
+test: build browser
 	$(PY) -m pytest -q tests
+
+# The viewer's test loads its HTML in Debian's chromium (driven by playwright, which can't fetch a browser).
+browser:
+	command -v chromium >/dev/null || (apt-get update && apt-get install -y chromium)
 
 bench: build
 	$(PY) bench/run_all.py
