@@ -187,3 +187,22 @@ def test_jump_has_a_flight_phase(anymal):
     seq = from_gait(builder, nodes, [x0] * len(nodes))
     assert [len(ph.contacts) for ph in seq] == [4, 0, 4]
     assert [round(ph.duration, 12) for ph in seq] == [0.05, 0.08, 0.04]
+
+
+def test_placements_of_a_solved_trot_are_where_the_feet_land(anymal):
+    builder = gaits.QuadrupedGait(anymal)
+    x0 = builder.x_default
+    nodes = builder.trotting(x0, step_length=0.15, step_height=0.1, dt=1e-2, step_knots=10, support_knots=2)
+    problem = builder.problem(x0, nodes)
+    solver = locomo.SolverFDDP(problem)
+    solver.solve([x0] * (problem.T + 1), problem.quasi_static([x0] * problem.T), 50)
+    assert solver.status == "converged"
+    seq = from_gait(builder, nodes, solver.xs)
+    feet = builder.foot_positions(x0)
+    # the first pair (RF, LH) makes a half step of 0.075 m, onto the touchdown node's foot targets
+    # (Crocoddyl's swing profile ends 2·step_height/step_knots = 0.02 m above the start height)
+    for f in ("RF_FOOT", "LH_FOOT"):
+        np.testing.assert_allclose(seq[2].contact(f).position - feet[f], [0.075, 0.0, 0.02], atol=2e-3)
+    for f in ("LF_FOOT", "RH_FOOT"):   # in contact since the start: they have not moved
+        np.testing.assert_allclose(seq[2].contact(f).position, feet[f], atol=2e-3)
+    assert len(seq.knots(1e-2).times) == sum(1 for n in nodes[:-1] if not hasattr(n, "impulses"))
