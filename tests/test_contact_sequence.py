@@ -172,6 +172,8 @@ def test_biped_contacts_are_surfaces_and_read_from_the_states():
             assert c.kind == "6d" and c.half_size == (0.05, 0.025)
             R = c.rotation
             np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    with pytest.raises(TypeError, match="builder must be a locomo.gaits builder"):
+        from_gait(object(), nodes, xs)
     with pytest.raises(ValueError, match="xs must hold one state per node"):
         from_gait(builder, nodes, xs[:-1])
     bad = [x.copy() for x in xs]

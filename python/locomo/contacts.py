@@ -356,6 +356,11 @@ def from_gait(builder, nodes: Sequence, xs: Sequence) -> ContactSequence:
     Σ dt; a touchdown (impulse) node takes no time and starts the next phase. The sequence's knots(dt)
     are then the problem's running support nodes, one to one.
     """
+    from locomo import gaits
+
+    if not isinstance(builder, gaits.GaitBuilder):
+        raise TypeError(f"builder must be a locomo.gaits builder (QuadrupedGait, BipedGait), "
+                        f"got {type(builder).__name__}")
     nodes = list(nodes)
     if len(nodes) < 2:
         raise ValueError(f"nodes must hold at least 2 nodes (running + terminal), got {len(nodes)}")

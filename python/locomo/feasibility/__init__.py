@@ -23,7 +23,7 @@ __all__ = ["FeasibilityModel", "FeasibilityModelError", "feasibility_cost", "loa
            "LearnResult", "model_filename"]
 
 DEFAULT_SAMPLES = 20000
-MAX_SAMPLES = 10_000_000
+MAX_SAMPLES = 1_000_000   # the KDE's cost grows with samples × Monte-Carlo draws
 
 
 def model_filename(robot: str, frame: str) -> str:
