@@ -93,7 +93,8 @@ def kinds(tmp_path, trot):
     files = {"centroidal": write(tmp_path, "centroidal", dict(centroidal_arrays(), kind=np.array("centroidal")),
                                  {"kind": "centroidal"})}
     admm = dict(wb, kind=np.array("admm"), **centroidal_arrays("centroidal_", n=len(wb["xs"]), dt=0.01),
-                admm_primal_residual=np.array([1.0, 0.1, 0.01]), admm_dual_residual=np.array([0.5, 0.05, 0.02]))
+                admm_primal_residual=np.array([1.0, 0.1, 0.01]), admm_dual_residual=np.array([0.5, 0.05, 0.02]),
+                terrain_boxes=np.array([[1.0, 0.0, 0.05, 0.3, 1.0, 0.1], [1.3, 0.0, 0.1, 0.3, 1.0, 0.2]]))
     files["admm"] = write(tmp_path, "admm", admm, {"kind": "admm"})
     # locomo.sim's names: t, xs_sim, xs_plan, us_sim; robot and friction_mu in the summary
     xs = np.asarray(wb["xs"])
@@ -168,6 +169,37 @@ def test_html_embeds_everything(kinds, tmp_path, capsys):
     commands, camera = scene.build_scene(viz.load_motion(kinds["centroidal"]))
     assert len(commands) > 10 and np.all(np.isfinite(camera["position"]))
     assert "file://" in capsys.readouterr().out
+
+
+def test_admm_scene_has_both_levels_terrain_forces_and_cones(kinds):
+    import base64
+
+    import umsgpack
+
+    from locomo import viz
+    from locomo.viz import scene
+
+    commands, _ = scene.build_scene(viz.load_motion(kinds["admm"]))
+    decoded = [umsgpack.unpackb(base64.b64decode(c)) for c in commands]
+    paths = {c["path"] for c in decoded if c["type"] in ("set_object", "set_transform")}
+    for path in ("/meshcat/whole_body/robot/base_0", "/meshcat/whole_body/forces/LF_FOOT/shaft",
+                 "/meshcat/whole_body/cones/RH_FOOT", "/meshcat/whole_body/footstep_targets/3",
+                 "/meshcat/whole_body/com_trace", "/meshcat/centroidal/com", "/meshcat/centroidal/cones/LF_FOOT",
+                 "/meshcat/terrain/0", "/meshcat/terrain/1", "/meshcat/ground"):
+        assert path in paths, path
+    animation = next(c for c in decoded if c["type"] == "set_animation")
+    clips = {a["path"]: a["clip"] for a in animation["animations"]}
+    # the centroidal CoM ball follows the CoM, beside the whole body (shifted along -y)
+    keys = {t["name"]: t["keys"] for t in clips["/meshcat/centroidal/com"]["tracks"]}
+    com = viz.load_motion(kinds["admm"]).levels[1].com
+    positions = np.array([k["value"] for k in keys[".position"]])
+    np.testing.assert_allclose(positions[:, [0, 2]], com[:, [0, 2]], atol=1e-12)
+    assert np.ptp(positions[:, 1] - com[:, 1]) < 1e-12 and positions[0, 1] - com[0, 1] < -1.0
+    # LF lifts off half way: its cone is hidden from then on
+    visible = [k["value"] for t in clips["/meshcat/centroidal/cones/LF_FOOT"]["tracks"] if t["name"] == ".visible"
+               for k in t["keys"]]
+    n = len(com)
+    assert all(visible[: (n // 2) - 1]) and not any(visible[n // 2 + 1: n - 1])
 
 
 def _screenshot(page, t):

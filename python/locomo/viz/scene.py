@@ -430,7 +430,7 @@ def build_scene(motion):
         scene.add(mc.SetAnimation(scene.animation, play=True, repetitions=float("inf")))
     center = (lo + hi) / 2
     center[2] = 0.5 * max(heights)
-    extent = float(max(hi[0] - lo[0], hi[1] - lo[1], 4 * max(heights)))
+    extent = float(max(hi[0] - lo[0], hi[1] - lo[1], 3 * max(heights)))
     eye = center + np.array([0.35, -1.0, 0.45]) * extent * 0.75
     return scene.commands, {"target": center.tolist(), "position": eye.tolist()}
 
