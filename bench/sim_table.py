@@ -19,40 +19,42 @@ CONTROLLERS = ("open-loop", "pd", "riccati", "mpc")
 
 def cell(s):
     if s["fell"]:
-        return f"fell ({s['fell_reason']}, {s['fell_time_s']:.2f} s)"
-    return "stands"
+        return f"fell at {s['fell_time_s']:.2f} s ({s['fell_reason']})"
+    return f"stands, {100 * s['final_base_error_m']:.1f} cm"
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenarios", nargs="*", default=sorted(legged.SCENARIOS))
-    p.add_argument("--controllers", nargs="*", default=list(CONTROLLERS))
     p.add_argument("--after", type=float, default=1.0, help="seconds simulated after the plan")
     p.add_argument("--out", default="results")
     args = p.parse_args(argv)
-    rows = []
+    rows, table_rows = [], []
     for name in args.scenarios:
-        plan = sim_plan.solve_scenario(name)
-        for controller in args.controllers:
-            _, s = sim_run.simulate(plan, controller, plan.duration + args.after)
-            s["plan_status"] = plan.solver.status
-            rows.append(s)
-            print(f"{name:16s} {controller:9s} {cell(s):28s} final {100 * s['final_base_error_m']:6.1f} cm  "
-                  f"max {100 * s['max_base_error_m']:6.1f} cm  slip {100 * s['max_slip_m']:5.1f} cm  "
-                  f"|τ|/lim {s['max_torque_ratio']:5.2f}  "
-                  + (f"tick {s['mpc_solve_ms_median']:.1f} / {s['mpc_solve_ms_max']:.1f} ms"
-                     if "mpc_solve_ms_median" in s else ""), flush=True)
-    header = ("| scenario | controller | result (plan + 1 s) | final base error (cm) | max base error (cm) "
-              "| max slip (cm) | max |τ|/limit | max friction ratio | MPC tick ms (median / max) | real-time factor |")
-    lines = [header, "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for s in rows:
-        tick = (f"{s['mpc_solve_ms_median']:.1f} / {s['mpc_solve_ms_max']:.1f}"
-                if "mpc_solve_ms_median" in s else "")
-        lines.append(f"| {s['scenario']} | {s['controller']} | {cell(s)} | {100 * s['final_base_error_m']:.1f} | "
-                     f"{100 * s['max_base_error_m']:.1f} | {100 * s['max_slip_m']:.1f} | "
-                     f"{s['max_torque_ratio']:.2f} | {s['max_friction_ratio']:.2f} | {tick} | "
-                     f"{s['real_time_factor']:.2f} |")
-    table = "\n".join(lines)
+        cells = {}
+        for torque_limits in (False, True):
+            plan = sim_plan.solve_scenario(name, torque_limits=torque_limits)
+            for controller in (("mpc",) if torque_limits else CONTROLLERS):
+                _, s = sim_run.simulate(plan, controller, plan.duration + args.after)
+                s["plan_status"] = plan.solver.status
+                rows.append(s)
+                cells[(controller, torque_limits)] = s
+                print(f"{name:16s} {controller:9s} {'box ' if torque_limits else 'fddp'} {cell(s):34s} "
+                      f"max {100 * s['max_base_error_m']:6.1f} cm  slip {100 * s['max_slip_m']:5.1f} cm  "
+                      f"|τ|/lim {s['max_torque_ratio']:6.2f} sat {s['saturated_fraction']:.2f}  "
+                      + (f"tick cpu {s['mpc_cpu_ms_median']:.1f} / {s['mpc_cpu_ms_max']:.1f} ms, wall "
+                         f"{s['mpc_solve_ms_median']:.1f}, build {s['mpc_build_ms_median']:.1f}"
+                         if "mpc_solve_ms_median" in s else ""), flush=True)
+        m, b = cells[("mpc", False)], cells[("mpc", True)]
+        table_rows.append(
+            f"| {name} | " + " | ".join(cell(cells[(c, False)]) for c in CONTROLLERS) + f" | {cell(b)} | "
+            f"{m['mpc_cpu_ms_median']:.1f} / {m['mpc_cpu_ms_max']:.1f} | "
+            f"{m['max_torque_ratio']:.2f} / {b['max_torque_ratio']:.2f} | "
+            f"{100 * m['max_slip_m']:.1f} / {100 * b['max_slip_m']:.1f} |")
+    header = ("| scenario | open-loop | u* + joint PD | Riccati policy | MPC | MPC, torque-limited plan "
+              "| MPC tick CPU ms (median / max) | MPC max |τ|/limit (plan / limited) "
+              "| MPC max slip cm (plan / limited) |")
+    table = "\n".join([header, "|---|---|---|---|---|---|---:|---:|---:|"] + table_rows)
     print()
     print(table)
     keys = ("final_base_error_m", "max_base_error_m", "max_slip_m", "max_torque_ratio", "max_friction_ratio")

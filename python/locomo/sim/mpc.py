@@ -17,13 +17,13 @@ import numpy as np
 from .controllers import Controller, policy
 
 HORIZON_S = 0.5
-MAX_ITER = 3
+MAX_ITER = 2
 
 
 class MPC(Controller):
     name = "mpc"
 
-    def __init__(self, plan, sim_model, duration, horizon=HORIZON_S, max_iter=MAX_ITER):
+    def __init__(self, plan, sim_model, duration, horizon=HORIZON_S, max_iter=None):
         super().__init__(plan, sim_model)
         import locomo
 
@@ -32,7 +32,10 @@ class MPC(Controller):
         self.locomo = locomo
         dt = float(np.max(plan.dts))
         self.period = dt
-        self.max_iter = int(max_iter)
+        max_iter = MAX_ITER if max_iter is None else max_iter
+        if not (isinstance(max_iter, int) and 1 <= max_iter <= 100):
+            raise ValueError(f"max_iter must be an integer in [1, 100], got {max_iter!r}")
+        self.max_iter = max_iter
         self.H = int(math.ceil(horizon / dt - 1e-9))
         # the node sequence: the plan's running nodes, its terminal node, then standing nodes
         models = list(plan.problem.running_models) + [plan.problem.terminal_model]
@@ -44,6 +47,11 @@ class MPC(Controller):
         standing_nodes = int(math.ceil(max(duration - plan.duration, 0.0) / dt)) + self.H + 2
         builder = plan.builder
         stand = builder.support_node(dt, plan.feet, builder.com(x_end))
+        if plan.torque_limits:
+            from .plan import bound_torques
+
+            bound_torques([stand], builder.actuation)
+        self.solver_class = locomo.SolverBoxFDDP if plan.torque_limits else locomo.SolverFDDP
         u_stand = np.asarray(stand.quasi_static(stand.createData(), x_end))
         us.append(np.zeros(0) if terminal_impulse else u_stand)   # the terminal node, now a running one
         for _ in range(standing_nodes):
@@ -60,6 +68,8 @@ class MPC(Controller):
         self.next_tick = 0.0
         self.tick_ms = []       # per tick: window problem + warm start + solve
         self.build_ms = []      # of which building the window problem
+        self.tick_cpu_ms = []   # the tick's CPU time (this thread): its cost on one core, without the
+                                # time other processes took the core away
         self.iterations = []
         self.statuses = {}
 
@@ -77,7 +87,7 @@ class MPC(Controller):
         return min(s, len(self.models) - self.H - 3)
 
     def tick(self, t, x):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         s = self.node_at(t)
         problem, end = self.window_problem(x, s)
         self.build_ms.append(1e3 * (time.perf_counter() - t0))
@@ -93,7 +103,7 @@ class MPC(Controller):
             init_xs += [np.asarray(v) for v in self.ref_xs[s + len(init_xs):end + 1]]
             init_us += [np.asarray(u) for u in self.ref_us[s + len(init_us):end]]
         init_xs[0] = np.asarray(x)
-        solver = self.locomo.SolverFDDP(problem)
+        solver = self.solver_class(problem)
         solver.solve(init_xs, init_us, self.max_iter)
         if not all(np.all(np.isfinite(u)) for u in solver.us):
             raise FloatingPointError(f"MPC solve at t={t:.3f} s gave non-finite controls ({solver.status})")
@@ -101,6 +111,7 @@ class MPC(Controller):
         self.solver, self.start = solver, s
         self.iterations.append(solver.iter)
         self.tick_ms.append(1e3 * (time.perf_counter() - t0))
+        self.tick_cpu_ms.append(1e3 * (time.thread_time() - c0))
 
     def __call__(self, t, x):
         if t >= self.next_tick - 1e-9:

@@ -21,6 +21,7 @@ class Plan:
     times: np.ndarray         # per node: start time; times[-1] = end of the plan
     builder: object = None    # the gait builder (standing nodes for MPC)
     gains: list = field(default=None)  # per node K (Crocoddyl's sign: u = u* − K (x ⊖ x*)) from a results file
+    torque_limits: bool = False        # planned with the effort limits as control bounds (Box-FDDP)
 
     @property
     def duration(self):
@@ -92,8 +93,19 @@ def from_solver(name, solver, builder=None, gains=None):
                 builder, gains)
 
 
-def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None):
-    """Builds and solves a legged scenario with FDDP (warm-started from xs, us if given) → Plan."""
+def bound_torques(models, actuation):
+    """Effort limits as control bounds on every node that has controls (for the box solvers)."""
+    from locomo import limits
+
+    lb, ub = limits.torque_bounds(actuation)
+    for m in models:
+        if m.nu:
+            m.set_control_bounds(lb, ub)
+
+
+def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None, torque_limits=False):
+    """Builds and solves a legged scenario with FDDP (warm-started from xs, us if given) → Plan.
+    torque_limits: the effort limits as control bounds, solved by Box-FDDP (a constrained plan)."""
     import locomo
     from locomo import scenarios
     from locomo.scenarios import legged
@@ -105,7 +117,10 @@ def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None):
         scenarios.build(name)  # the unknown-name error, with the closest names
     robot_name, gait, params = legged.SCENARIOS[name]
     sc = scenarios.build(name, **{k: v for k, v in (("dt", dt), ("knots", knots)) if v is not None})
-    solver = locomo.SolverFDDP(sc.problem)
+    builder = legged.builder_for(robot_name)
+    if torque_limits:
+        bound_torques(list(sc.problem.running_models) + [sc.problem.terminal_model], builder.actuation)
+    solver = (locomo.SolverBoxFDDP if torque_limits else locomo.SolverFDDP)(sc.problem)
     if xs is not None:
         if len(xs) != sc.problem.T + 1 or len(us) != sc.problem.T:
             raise ValueError(f"the results file has {len(xs)} states; scenario '{name}' has "
@@ -114,7 +129,9 @@ def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None):
         solver.solve([np.asarray(x) for x in xs], [np.asarray(u) for u in us], 1)
     else:
         solver.solve(sc.init_xs, sc.init_us, sc.max_iter if max_iter is None else max_iter)
-    return from_solver(name, solver, legged.builder_for(robot_name))
+    plan = from_solver(name, solver, builder)
+    plan.torque_limits = bool(torque_limits)
+    return plan
 
 
 def standing_plan(robot_name, duration=0.1, dt=1e-2):

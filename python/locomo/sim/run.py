@@ -66,6 +66,7 @@ def simulate(plan, controller="mpc", duration=None, sim_model=None, record_every
     anchors = {}
     fell, fell_reason, fell_time = False, "", None
     force = np.zeros(6)
+    saturated = control_steps = 0
     wall0 = time.perf_counter()
     for i in range(steps + 1):
         t = i * dt
@@ -117,7 +118,10 @@ def simulate(plan, controller="mpc", duration=None, sim_model=None, record_every
         if u.shape != (sim_model.nu,) or not np.all(np.isfinite(u)):
             fell, fell_reason, fell_time, final_err = True, "controller gave non-finite torques", t, base_err
             break
-        max_ratio = max(max_ratio, float(np.max(np.abs(u) / limit)))
+        ratio = float(np.max(np.abs(u) / limit))
+        max_ratio = max(max_ratio, ratio)
+        saturated += ratio > 1.0
+        control_steps += 1
         d.ctrl[:] = np.clip(u, -limit, limit)   # the actuators' force range
         if i % record_every == 0:
             rec_u.append(u.copy())
@@ -127,6 +131,7 @@ def simulate(plan, controller="mpc", duration=None, sim_model=None, record_every
     summary = {
         "scenario": plan.name,
         "robot": plan.robot_name,
+        "torque_limited_plan": bool(getattr(plan, "torque_limits", False)),
         "controller": name,
         "plan_duration_s": plan.duration,
         "duration_s": duration,
@@ -137,7 +142,8 @@ def simulate(plan, controller="mpc", duration=None, sim_model=None, record_every
         "final_base_error_m": float(final_err),
         "max_base_error_m": max_err,
         "max_slip_m": max_slip,
-        "max_torque_ratio": max_ratio,
+        "max_torque_ratio": max_ratio,            # requested |τ| / effort limit, before the actuators clip it
+        "saturated_fraction": saturated / max(control_steps, 1),  # control steps with a joint clipped
         "max_friction_ratio": max_friction,
         "friction_mu": mu,
         "timestep_s": dt,
@@ -148,6 +154,8 @@ def simulate(plan, controller="mpc", duration=None, sim_model=None, record_every
     if hasattr(ctrl, "tick_ms") and ctrl.tick_ms:
         ticks = np.array(ctrl.tick_ms)
         summary.update(mpc_solve_ms_median=float(np.median(ticks)), mpc_solve_ms_max=float(ticks.max()),
+                       mpc_cpu_ms_median=float(np.median(ctrl.tick_cpu_ms)),
+                       mpc_cpu_ms_max=float(np.max(ctrl.tick_cpu_ms)),
                        mpc_build_ms_median=float(np.median(ctrl.build_ms)), mpc_ticks=len(ticks), mpc_period_s=ctrl.period, mpc_horizon_nodes=ctrl.H,
                        mpc_max_iter=ctrl.max_iter, mpc_statuses=dict(ctrl.statuses),
                        mpc_iterations_mean=float(np.mean(ctrl.iterations)))
