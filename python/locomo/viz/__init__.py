@@ -11,4 +11,5 @@
 >>> locomo.viz.scene.write_html(motion, "results/anymal_trot.html")
 >>> locomo.viz.plots.write_plots(motion, "results/plots")
 """
+from . import plots, scene  # noqa: F401,E402  (light: their heavy imports are inside the functions)
 from .motion import KINDS, Level, Motion, load_motion  # noqa: F401
