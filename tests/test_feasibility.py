@@ -298,3 +298,37 @@ def test_cli_bad_input_one_line_exit_2(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err
+
+
+def test_phase_cost_over_a_contact_sequence_phase(tmp_path, learned):
+    from locomo.contacts import Contact, Phase
+
+    M = np.eye(4)
+    M[:3, 3] = [0.3, 0.2, 0.0]
+    N = np.eye(4)
+    N[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    N[:3, 3] = [-0.3, -0.2, 0.0]
+    phase = Phase(0.1, [Contact("LF_FOOT", M), Contact("RH_FOOT", N)])
+    c = np.array([0.05, 0.0, 0.45])
+    cost, g, H = feasibility.phase_cost("anymal", phase, c)
+    lf, rh = feasibility.load("anymal", "LF_FOOT"), feasibility.load("anymal", "RH_FOOT")
+    expect = -lf.log_density(c - M[:3, 3]) - rh.log_density(N[:3, :3].T @ (c - N[:3, 3]))
+    assert cost == pytest.approx(expect, rel=1e-12)
+    assert feasibility.phase_cost("anymal", Phase(0.1, []), c)[0] == 0.0
+    with pytest.raises(ValueError, match="no feasibility model for frame 'base'"):
+        feasibility.phase_cost("anymal", Phase(0.1, [Contact("base")]), c)
+    # models from a folder written by learn
+    for model in learned.models.values():
+        model.save(tmp_path / feasibility.model_filename("anymal", model.frame))
+    own = feasibility.load("anymal", "LF_FOOT", directory=tmp_path)
+    np.testing.assert_array_equal(own.means, learned.models["LF_FOOT"].means)
+    with pytest.raises(FeasibilityModelError, match="can't read"):
+        feasibility.load("anymal", "LH_FOOT", directory=tmp_path)
+    with pytest.raises(TypeError, match="phase must be"):
+        feasibility.phase_cost("anymal", [M], c)
+
+
+def test_sampling_gives_up_when_everything_collides(monkeypatch, anymal_sampler):
+    monkeypatch.setattr(anymal_sampler, "self_colliding", lambda q: True)
+    with pytest.raises(RuntimeError, match="only 0 of .* free of self-collision"):
+        anymal_sampler.sample(2, seed=0)

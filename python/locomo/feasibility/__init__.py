@@ -10,6 +10,7 @@ Heavy dependencies (pinocchio's geometry, scikit-learn, matplotlib) load only wh
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 import re
@@ -20,7 +21,7 @@ from importlib import resources
 from .model import FORMAT, FeasibilityModel, FeasibilityModelError, feasibility_cost
 
 __all__ = ["FeasibilityModel", "FeasibilityModelError", "feasibility_cost", "load", "available", "learn",
-           "LearnResult", "model_filename"]
+           "LearnResult", "model_filename", "phase_cost"]
 
 DEFAULT_SAMPLES = 20000
 MAX_SAMPLES = 1_000_000   # the KDE's cost grows with samples × Monte-Carlo draws
@@ -44,8 +45,21 @@ def available() -> dict:
     return {r: sorted(f) for r, f in sorted(out.items())}
 
 
-def load(robot: str, frame: str) -> FeasibilityModel:
-    """The shipped model of `frame` of `robot` (see :func:`available`); ValueError naming what is known."""
+def load(robot: str, frame: str, directory=None) -> FeasibilityModel:
+    """The model of `frame` of `robot`: shipped with the package (see :func:`available`), or from a
+    folder written by :func:`learn` / `locomo feasibility learn --out DIR`. ValueError naming what is
+    known. Models are immutable and cached."""
+    return _load(str(robot), str(frame), None if directory is None else os.path.abspath(os.fspath(directory)))
+
+
+@functools.lru_cache(maxsize=64)
+def _load(robot, frame, directory):
+    if directory is not None:
+        model = FeasibilityModel.load_file(os.path.join(directory, model_filename(robot, frame)))
+        if (model.robot, model.frame) != (robot, frame):
+            raise FeasibilityModelError(f"'{model_filename(robot, frame)}' in '{directory}' is the model of "
+                                        f"{model.robot!r}/{model.frame!r}")
+        return model
     models = available()
     if robot not in models:
         raise ValueError(f"no feasibility model for robot {robot!r} (shipped: {', '.join(models) or 'none'}); "
@@ -59,6 +73,17 @@ def load(robot: str, frame: str) -> FeasibilityModel:
     except ValueError as e:
         raise FeasibilityModelError(f"shipped model {entry.name} is not valid JSON: {e}") from e
     return FeasibilityModel.from_dict(d, entry.name)
+
+
+def phase_cost(robot: str, phase, c, directory=None):
+    """The feasibility cost −Σᵢ log pᵢ(Rᵢᵀ (c − pᵢ)) of the CoM c over the contacts of a
+    locomo.contacts.Phase (every contact frame needs a model), with its gradient and PSD Hessian
+    approximation (see :func:`feasibility_cost`). A flight phase costs 0."""
+    contacts = getattr(phase, "contacts", None)
+    if contacts is None:
+        raise TypeError(f"phase must be a locomo.contacts.Phase, got {type(phase).__name__}")
+    models = [load(robot, contact.frame, directory) for contact in contacts]
+    return feasibility_cost(models, c, [contact.placement for contact in contacts])
 
 
 @dataclass
