@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.deps-stamp
 
-.PHONY: demo test bench build clean mutation feasibility-models browser
+.PHONY: demo test bench build clean mutation feasibility-models browser egl sim-table
 
 $(STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -21,7 +21,7 @@ build: $(STAMP)
 demo: build
 	$(PY) -m locomo.demo
 
-test: build browser
+test: build browser egl
 	$(PY) -m pytest -q tests
 
 # The viewer's test loads its HTML in Debian's chromium (driven by playwright, which can't fetch a browser).
@@ -30,6 +30,14 @@ browser:
 
 bench: build
 	$(PY) bench/run_all.py
+
+# Off-screen OpenGL (EGL, Mesa's software renderer) for the simulation GIFs (locomo simulate --gif).
+egl:
+	ldconfig -p | grep -q libEGL_mesa.so.0 || (apt-get update && apt-get install -y libegl1 libegl-mesa0 libgl1-mesa-dri)
+
+# Every legged scenario under every controller in MuJoCo (docs/simulation.md): the README's table, ~10 min.
+sim-table: build
+	nice -n 10 $(PY) bench/sim_table.py
 
 # Mutation testing (not in CI; ~1-2 min per mutant): a private copy of HEAD in a temporary folder is mutated,
 # rebuilt and tested one mutation at a time; results in tools/mutation/ (docs/testing.md).
