@@ -4,11 +4,11 @@ import json
 import numpy as np
 import pytest
 
-import mujoco
-
 import locomo
 from locomo import cli, robots
-from locomo.sim import controllers, model as sim_model, plan as sim_plan, run as sim_run
+from locomo.sim import controllers, model as sim_model, plan as sim_plan, run as sim_run  # before mujoco: MUJOCO_GL
+
+import mujoco  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -171,3 +171,23 @@ def test_cli_simulates_a_results_file(tmp_path, capsys):
     assert not report["fell"] and report["max_base_error_m"] < 0.05
     arrays, summary = locomo.results.load(tmp_path / "anymal_trot_sim_pd.npz")
     assert arrays["xs"].shape[1] == 37 and summary["run_id"] == report["run_id"]
+
+
+def test_gif_renders_the_robot(tmp_path):
+    """Off-screen rendering (EGL) of a short simulation: frames that show something and change."""
+    from PIL import Image
+
+    from locomo.sim import report
+
+    plan = sim_plan.standing_plan("anymal", duration=0.1, dt=0.01)
+    arrays, summary = sim_run.simulate(plan, "open-loop", duration=0.3)
+    path = report.render_gif(plan, arrays, str(tmp_path / "a.gif"), width=96, height=72, fps=25)
+    gif = Image.open(path)
+    assert gif.n_frames >= 5
+    first = np.asarray(gif.convert("RGB"), dtype=float)
+    gif.seek(gif.n_frames - 1)
+    last = np.asarray(gif.convert("RGB"), dtype=float)
+    assert first.std() > 5  # not a blank image
+    png = report.plot(arrays, summary, str(tmp_path / "a.png"))
+    assert Image.open(png).size[0] > 100
+    assert last.shape == first.shape

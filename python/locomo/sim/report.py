@@ -44,7 +44,8 @@ def render_gif(plan, arrays, path, width=320, height=240, fps=25):
     try:
         renderer = mujoco.Renderer(m, height, width)
     except Exception as e:  # mujoco.FatalError, OpenGL errors: no usable GL platform
-        raise RuntimeError(f"off-screen rendering is not available here ({type(e).__name__}: {e})") from e
+        raise RuntimeError(f"off-screen rendering is not available here ({type(e).__name__}: {e}; "
+                           "MUJOCO_GL=egl must be set before mujoco is first imported)") from e
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
     camera.trackbodyid = 1
