@@ -1,7 +1,7 @@
 """Fitting the feasibility measure (thesis ch. 2): a Gaussian KDE of the CoM samples as ground truth,
 Gaussian mixtures of 1…K components by EM, and the mixture size chosen by the Monte-Carlo estimate of
 KL(KDE ‖ GMM) (Hershey & Olsen, "Approximating the Kullback Leibler divergence between Gaussian mixture
-models", ICASSP 2007, §2.1):
+models", ICASSP 2007):
 
     KL(f ‖ g) ≈ (1/M) Σ_m [log f(x_m) − log g(x_m)],   x_m ~ f.
 
