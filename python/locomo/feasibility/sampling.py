@@ -111,6 +111,17 @@ class KinematicSampler:
 
         return bool(pin.computeCollisions(self.model, self.data, self.geometry, self.geometry_data, q, True))
 
+    def always_colliding_pairs(self, rng, n) -> list:
+        """(geometry, geometry) names of the pairs in collision in all of n random configurations."""
+        import pinocchio as pin
+
+        hits = np.zeros(len(self.geometry.collisionPairs), dtype=int)
+        for q in self.random_configurations(rng, n):
+            pin.computeCollisions(self.model, self.data, self.geometry, self.geometry_data, q, False)
+            hits += [r.isCollision() for r in self.geometry_data.collisionResults]
+        names = [o.name for o in self.geometry.geometryObjects]
+        return [(names[p.first], names[p.second]) for p, h in zip(self.geometry.collisionPairs, hits) if h == n]
+
     def com_in_frames(self, q) -> np.ndarray:
         """(n_frames, 3): the CoM in each end-effector's frame, oMfᵢ⁻¹ · c."""
         import pinocchio as pin
@@ -140,8 +151,12 @@ class KinematicSampler:
                   leave=False) as bar:
             while accepted < n:
                 if draws >= MAX_DRAWS_PER_SAMPLE * n:
+                    always = self.always_colliding_pairs(np.random.default_rng(seed), 20)
+                    hint = (f"; these pairs collide in every configuration tried, the SRDF should disable them: "
+                            f"{', '.join(f'{a}/{b}' for a, b in always[:4])}" + (" …" if len(always) > 4 else "")
+                            if always else "")
                     raise RuntimeError(f"only {accepted} of {draws} configurations of {self.robot!r} are free of "
-                                       f"self-collision: check the SRDF's disabled pairs")
+                                       f"self-collision: check the SRDF's disabled pairs{hint}")
                 for q in self.random_configurations(rng, batch):
                     draws += 1
                     if self.self_colliding(q):
