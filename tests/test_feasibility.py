@@ -337,4 +337,4 @@ def test_sampling_gives_up_when_everything_collides(monkeypatch, anymal_sampler)
 def test_a_robot_whose_srdf_disables_no_pair_gets_a_clear_error():
     # iCub's SRDF disables no collision pair: adjacent links touch in every configuration
     with pytest.raises(RuntimeError, match=r"'icub' are free of self-collision.*SRDF should disable them: .*/"):
-        feasibility.learn("icub", samples=2)
+        feasibility.learn("icub", samples=2, k_max=1)
