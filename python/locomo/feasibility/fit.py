@@ -56,7 +56,7 @@ def choose_size(kl, diff_stderr):
 def fit_mixtures(points, robot="", frame="", k_max=DEFAULT_K_MAX, seed=0, mc_samples=DEFAULT_MC_SAMPLES,
                  progress=False, extra_fit=None):
     """GMMs of 1…k_max components; returns (chosen FeasibilityModel, diagnostics dict, all models, kde).
-    BLAS/OpenMP run on one thread: on these small problems more threads only contend (5–15× slower
+    BLAS/OpenMP run on one thread: on these small problems more threads only contend (15–60× slower
     with a loaded machine)."""
     from threadpoolctl import threadpool_limits
 
