@@ -84,6 +84,8 @@ class Contact:
         if self.kind not in KINDS:
             raise ContactSequenceError(f"{where} kind must be one of {KINDS}, got {self.kind!r}")
         try:
+            if isinstance(self.mu, bool):
+                raise TypeError
             mu = float(self.mu)
         except (TypeError, ValueError):
             raise ContactSequenceError(f"{where} mu must be a number, got {self.mu!r}") from None
@@ -153,6 +155,8 @@ class Phase:
 
     def __post_init__(self):
         try:
+            if isinstance(self.duration, bool):
+                raise TypeError
             duration = float(self.duration)
         except (TypeError, ValueError):
             raise ContactSequenceError(f"phase duration must be a number, got {self.duration!r}") from None
