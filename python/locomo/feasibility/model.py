@@ -15,7 +15,6 @@ import math
 import os
 
 import numpy as np
-from scipy.special import logsumexp
 
 FORMAT = "locomo.feasibility_model/1"
 
@@ -92,12 +91,16 @@ class FeasibilityModel:
 
     def log_density(self, c):
         """log p(c) for one point (float) or n points (array), by logsumexp (no underflow far away)."""
+        from scipy.special import logsumexp  # here, not at import: `locomo --help` stays fast
+
         x, single = self._points(c)
         terms, _ = self._component_log_terms(x)
         out = logsumexp(terms, axis=1)
         return float(out[0]) if single else out
 
     def _responsibilities(self, x):
+        from scipy.special import logsumexp
+
         terms, _ = self._component_log_terms(x)
         return np.exp(terms - logsumexp(terms, axis=1, keepdims=True))   # (n, K), rows sum to 1
 
