@@ -338,3 +338,18 @@ def test_a_robot_whose_srdf_disables_no_pair_gets_a_clear_error():
     # iCub's SRDF disables no collision pair: adjacent links touch in every configuration
     with pytest.raises(RuntimeError, match=r"'icub' are free of self-collision.*SRDF should disable them: .*/"):
         feasibility.learn("icub", samples=2, k_max=1)
+
+
+@pytest.mark.parametrize("robot, reference", [("talos", "half_sitting"), ("anymal", "standing")])
+def test_the_reference_posture_is_feasible_and_lifting_the_com_is_not(robot, reference):
+    from locomo import robots
+
+    s = sampling.KinematicSampler(robot)
+    q = robots.load(robot).reference_configuration(reference)[7:]   # without the free-flyer
+    assert q.size == s.model.nq
+    for frame, c in zip(s.frames, s.com_in_frames(q)):
+        m = feasibility.load(robot, frame)
+        typical = m.log_density(m.sample(2000, seed=0))
+        # measured: the 54th–96th percentile of the model's own samples; 1 m higher: 4–27 nats less
+        assert np.mean(typical < m.log_density(c)) > 0.4, frame
+        assert m.log_density(c) - m.log_density(c + [0.0, 0.0, 1.0]) > 3.0, frame
