@@ -154,16 +154,17 @@ class Copy:
         p = run([CMAKE, "--install", str(b), "--prefix", str(self.site())])
         return p.returncode == 0, (p.stdout + p.stderr)[-3000:]
 
-    def test(self, timeout):
-        """(status, first failing test, seconds)."""
+    def test(self, timeout, excluded=(), first_failure=True):
+        """(status, first failing test, seconds, output); `excluded`: test ids (or files) left out."""
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1")
         t0 = time.time()
-        cmd = ["timeout", "-k", "10", str(timeout), str(self.py), "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-               *TEST_ORDER]
+        skip = [f"--deselect={t}" if "::" in t else f"--ignore={t}" for t in excluded]
+        cmd = ["timeout", "-k", "10", str(timeout), str(self.py), "-m", "pytest", *(["-x"] if first_failure else []),
+               "-q", "-p", "no:cacheprovider", *skip, *TEST_ORDER]
         p = run(cmd, cwd=self.src, env=env)
         secs = time.time() - t0
         out = p.stdout + p.stderr
-        failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", out, re.M)
+        failed = re.findall(r"^(?:FAILED|ERROR) (\S+?)(?: - .*)?$", out, re.M)
         if p.returncode == 0:
             return "passed", None, secs, out
         if p.returncode in (124, 137):
@@ -172,7 +173,7 @@ class Copy:
             return "no-tests", None, secs, out
         if p.returncode < 0 or p.returncode > 128 or not failed:
             return "crashed", f"exit code {p.returncode}", secs, out
-        return "failed", failed[0], secs, out
+        return "failed", failed, secs, out
 
 
 # ------------------------------------------------------------------ results and report
@@ -186,7 +187,9 @@ def save_results(path, results):
 
 def write_report(path, results, mutations):
     by_id = {m["id"]: m for m in mutations}
-    rows = [r for r in results.values() if r["id"] in by_id and r["key"] == mutation_key(by_id[r["id"]])]
+    rows = [r for k, r in results.items()
+            if not k.startswith("_") and r["id"] in by_id and r["key"] == mutation_key(by_id[r["id"]])]
+    baseline = results.get("_baseline", {})
     killed = [r for r in rows if r["status"] == "killed"]
     survived = [r for r in rows if r["status"] == "survived"]
     invalid = [r for r in rows if r["status"] in ("build-error", "stale")]
@@ -203,7 +206,9 @@ def write_report(path, results, mutations):
         lines.append(f"- mutation score: {len(killed)}/{valid} = {100 * len(killed) / valid:.1f} % killed; "
                      f"{100 * (len(killed) + len(equivalent)) / valid:.1f} % killed or equivalent")
     commits = sorted({r["commit"][:10] for r in rows})
-    lines += [f"- tree commits the mutants were made from: {', '.join(commits) or '-'}", "",
+    lines += [f"- tree commits the mutants were made from: {', '.join(commits) or '-'}",
+              f"- tests failing before any mutation at the last run's commit, left out: "
+              f"{', '.join(baseline.get('excluded', [])) or 'none'}", "",
               "| id | area | status | killed by | s |", "|---|---|---|---|---:|"]
     for m in mutations:
         r = next((r for r in rows if r["id"] == m["id"]), None)
@@ -271,10 +276,15 @@ def main():
         sys.exit("the unmutated copy does not build:\n" + out)
     if args.prepare:
         return
-    status, failed, secs, out = copy.test(args.timeout)
-    if status != "passed":
-        sys.exit(f"the unmutated suite does not pass in the copy ({status}, {failed}):\n{out[-3000:]}")
-    log(f"baseline: suite passes in {secs:.0f} s")
+    # Baseline: the whole suite on the unmutated copy. Tests that already fail at HEAD (work in
+    # progress elsewhere in the tree) are left out of every mutant's run and listed in the report.
+    status, failed, secs, out = copy.test(args.timeout, first_failure=False)
+    if status not in ("passed", "failed"):
+        sys.exit(f"the unmutated suite does not run in the copy ({status}):\n{out[-3000:]}")
+    excluded = failed if status == "failed" else []
+    results["_baseline"] = {"commit": head, "excluded": excluded, "seconds": secs}
+    save_results(results_path, results)
+    log(f"baseline: suite runs in {secs:.0f} s; failing at HEAD, left out: {excluded or 'none'}")
 
     todo = [m for m in MUTATIONS
             if (not args.only or m["id"] in args.only) and m.get("priority", 2) <= args.max_priority
@@ -313,13 +323,13 @@ def main():
             if not ok:
                 rec.update(status="build-error", detail=out[-600:])
             else:
-                status, failed, _, out = copy.test(args.timeout)
+                status, failed, _, out = copy.test(args.timeout, excluded)
                 if status == "passed":
                     rec.update(status="survived")
                 elif status == "no-tests":
                     rec.update(status="error", detail=out[-600:])
                 else:
-                    rec.update(status="killed", killed_by=failed or status)
+                    rec.update(status="killed", killed_by=(failed[0] if isinstance(failed, list) else failed) or status)
         finally:
             path.write_text(original)
         rec["seconds"] = time.time() - t0
