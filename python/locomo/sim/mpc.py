@@ -17,11 +17,12 @@ import numpy as np
 from .controllers import Controller, policy
 
 HORIZON_S = 0.5
-MAX_ITER = 2
+MAX_ITER = 3   # Solo12's trot falls with 2 (and with 4), stands with 3; ANYmal's gaits: the same with 2 or 3
 
 
 class MPC(Controller):
     name = "mpc"
+    feedback = True   # between ticks: the first node's Riccati policy (False: its u*, held)
 
     def __init__(self, plan, sim_model, duration, horizon=HORIZON_S, max_iter=None):
         super().__init__(plan, sim_model)
@@ -123,6 +124,8 @@ class MPC(Controller):
         while self.impulse[self.start + j] and j + 1 < len(self.solver.us):
             j += 1
         solver = self.solver
+        if not self.feedback:
+            return np.asarray(solver.us[j])
         dt = self.times[self.start + j + 1] - self.times[self.start + j]
         alpha = min(max((t - self.times[self.start + j]) / dt, 0.0), 1.0) if dt > 0 else 0.0
         state = self.plan.state
