@@ -226,7 +226,8 @@ def _simulated_aliases(arrays, summary):
 def load_motion(path) -> Motion:
     """Reads and checks a results file → :class:`Motion` (ResultsError for bad or foreign files)."""
     arrays, summary = results.load(path)
-    kind = _str(arrays.get("kind")) or summary.get("kind") or ("simulated" if "xs_sim" in arrays else "whole_body")
+    simulated = "xs_sim" in arrays or "xs_plan" in arrays  # locomo.sim writes no kind
+    kind = _str(arrays.get("kind")) or summary.get("kind") or ("simulated" if simulated else "whole_body")
     if kind == "simulated":
         arrays = _simulated_aliases(arrays, summary)
     if kind not in KINDS:

@@ -430,8 +430,10 @@ def build_scene(motion):
         scene.add(mc.SetAnimation(scene.animation, play=True, repetitions=float("inf")))
     center = (lo + hi) / 2
     center[2] = 0.5 * max(heights)
-    extent = float(max(hi[0] - lo[0], hi[1] - lo[1], 3 * max(heights)))
-    eye = center + np.array([0.35, -1.0, 0.45]) * extent * 0.75
+    # from the front (the robots walk along +x; the levels stand side by side along -y), far enough for the whole scene (both levels of an ADMM / simulated result)
+    distance = 0.9 * max(float(np.linalg.norm(hi - lo)), 3 * max(heights))
+    direction = np.array([1.0, -0.45 if len(motion.levels) == 1 else 0.0, 0.55])
+    eye = center + direction / np.linalg.norm(direction) * distance
     return scene.commands, {"target": center.tolist(), "position": eye.tolist()}
 
 
