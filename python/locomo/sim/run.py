@@ -129,6 +129,7 @@ def simulate(plan, controller="mpc", duration=None, sim_model=None, record_every
     wall = time.perf_counter() - wall0
     simulated = rec_t[-1]
     summary = {
+        "kind": "simulated",                      # for locomo view / plot
         "scenario": plan.name,
         "robot": plan.robot_name,
         "torque_limited_plan": bool(getattr(plan, "torque_limits", False)),
