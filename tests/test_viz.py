@@ -96,10 +96,10 @@ def kinds(tmp_path, trot):
                 admm_primal_residual=np.array([1.0, 0.1, 0.01]), admm_dual_residual=np.array([0.5, 0.05, 0.02]),
                 terrain_boxes=np.array([[1.0, 0.0, 0.05, 0.3, 1.0, 0.1], [1.3, 0.0, 0.1, 0.3, 1.0, 0.2]]))
     files["admm"] = write(tmp_path, "admm", admm, {"kind": "admm"})
-    # locomo.sim's names: t, xs_sim, xs_plan, us_sim; robot and friction_mu in the summary
+    # locomo.sim's names: t, xs, xs_plan, us, no kind; robot and friction_mu in the summary
     xs = np.asarray(wb["xs"])
-    sim = {"xs": xs, "t": 0.01 * np.arange(len(xs)), "xs_sim": xs, "xs_plan": xs + 0.0,
-           "us_sim": np.array([u for u in wb["us"] if len(u)])}
+    sim = {"xs": xs, "t": 0.01 * np.arange(len(xs)), "xs_plan": xs + 0.0,
+           "us": np.array([u for u in wb["us"] if len(u)])}
     files["simulated"] = write(tmp_path, "sim", sim, {"robot": "anymal", "friction_mu": 0.8})
     return files
 
@@ -310,8 +310,42 @@ def test_bad_files_are_clear_errors(command, tmp_path, capsys, kinds):
     assert "different runs" in _error(capsys, [command, str(tmp_path / "mix.npz")] + extra)
 
 
+def test_view_writes_beside_the_results_and_opens_a_browser_only_with_a_display(kinds, monkeypatch, capsys):
+    import webbrowser
+
+    opened = []
+    monkeypatch.setattr(webbrowser, "open", lambda url: opened.append(url) or True)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    html = kinds["centroidal"][:-4] + ".html"
+    assert main(["view", kinds["centroidal"]]) == 0
+    assert os.path.getsize(html) > 800_000 and not opened  # no display: never a console browser
+    assert "open it in a browser: file://" in capsys.readouterr().out
+    monkeypatch.setenv("DISPLAY", ":0")
+    assert main(["view", kinds["centroidal"][:-4] + ".json"]) == 0
+    assert opened == ["file://" + os.path.abspath(html)]
+
+
+def test_a_result_without_a_robot_is_refused(tmp_path, capsys):
+    assert main(["solve", "cartpole", "--out", str(tmp_path), "--quiet"]) in (0, 1)
+    capsys.readouterr()
+    assert "needs 'robot'" in _error(capsys, ["view", str(tmp_path / "cartpole.npz"), "--html", str(tmp_path / "c.html")])
+
+
 def test_bad_output_paths(kinds, tmp_path, capsys):
     assert "--html must name an .html file" in _error(capsys, ["view", kinds["centroidal"], "--html", str(tmp_path)])
     (tmp_path / "file").write_text("")
     assert "is not a folder" in _error(capsys, ["view", kinds["centroidal"], "--html", str(tmp_path / "file" / "a.html")])
     assert "can't be used as a folder" in _error(capsys, ["plot", kinds["centroidal"], "--out", str(tmp_path / "file")])
+
+
+def test_key_frames_skip_pre_impulse_states_and_are_capped():
+    from locomo.viz import Level, scene
+
+    time = np.array([0.0, 0.1, 0.1, 0.2])  # an impulse between states 1 and 2
+    level = Level("x", "centroidal", time, np.zeros((4, 9)))
+    assert list(scene._frames(level)) == [0, 2, 3]
+    level = Level("x", "centroidal", 1e-3 * np.arange(5000), np.zeros((5000, 9)))
+    frames = scene._frames(level)
+    assert len(frames) == scene.MAX_FRAMES and frames[0] == 0 and frames[-1] == 4999
+    assert np.all(np.diff(frames) > 0)

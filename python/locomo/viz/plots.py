@@ -144,6 +144,9 @@ def plot_joint_torques(motion, axes=None):
     if fig is not None:
         fig.supxlabel("time (s)")
         fig.supylabel("torque (N m); red: ±limit")
+        # fixed margins: tight_layout on a dozen small axes costs seconds
+        fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.95, hspace=0.55, wspace=0.3)
+        fig.locomo_fixed_layout = True
     return fig
 
 
@@ -195,7 +198,8 @@ def _save(fig, path):
 
     tmp = path + ".tmp.png"
     try:
-        fig.tight_layout()
+        if not getattr(fig, "locomo_fixed_layout", False):
+            fig.tight_layout()
         fig.savefig(tmp, dpi=DPI)
         os.replace(tmp, path)
     except OSError as e:

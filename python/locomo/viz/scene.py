@@ -21,6 +21,7 @@ import numpy as np
 from locomo.results import ResultsError
 
 MAX_TRIANGLES = 3000   # per robot mesh, after decimation
+MAX_FRAMES = 1500      # animation key frames per level (a 15 s simulation recorded at 100 Hz)
 ROBOT_COLOR = 0xb8b8c0
 FORCE_COLOR = 0xe03020
 CONE_COLOR = 0x3080ff
@@ -306,8 +307,10 @@ class _Scene:
 def _frames(level):
     """Indices of the states to animate: strictly increasing times (the state before an impulse is
     dropped: positions don't jump at an impulse, only velocities)."""
-    keep = [i for i in range(len(level.time)) if i + 1 == len(level.time) or level.time[i + 1] > level.time[i]]
-    return np.array(keep, dtype=int)
+    keep = np.flatnonzero(np.append(np.diff(level.time) > 0, True))
+    if len(keep) > MAX_FRAMES:  # long simulations: evenly spaced key frames, the last one kept
+        keep = keep[np.unique(np.linspace(0, len(keep) - 1, MAX_FRAMES).round().astype(int))]
+    return keep
 
 
 def _node_of_state(level, i):
