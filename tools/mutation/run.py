@@ -239,7 +239,8 @@ def main():
                                                         os.path.join(os.environ.get("TMPDIR", "/tmp"), "locomo-mutation")))
     ap.add_argument("--results", default=str(HERE / "results.json"))
     ap.add_argument("--report", default=str(HERE / "report.md"))
-    ap.add_argument("--timeout", type=int, default=300, help="seconds for one run of the suite")
+    ap.add_argument("--timeout", type=int, default=300,
+                    help="seconds for one run of the suite (at least 3× the baseline's time)")
     ap.add_argument("--only", nargs="*", help="mutation ids")
     ap.add_argument("--rerun", action="store_true", help="run again mutations already in the results")
     ap.add_argument("--limit", type=int, default=0, help="at most this many mutants")
@@ -285,6 +286,7 @@ def main():
     results["_baseline"] = {"commit": head, "excluded": excluded, "seconds": secs}
     save_results(results_path, results)
     log(f"baseline: suite runs in {secs:.0f} s; failing at HEAD, left out: {excluded or 'none'}")
+    timeout = max(args.timeout, int(3 * secs))  # a loaded machine must not pass for a hanging mutant
 
     todo = [m for m in MUTATIONS
             if (not args.only or m["id"] in args.only) and m.get("priority", 2) <= args.max_priority
@@ -323,7 +325,7 @@ def main():
             if not ok:
                 rec.update(status="build-error", detail=out[-600:])
             else:
-                status, failed, _, out = copy.test(args.timeout, excluded)
+                status, failed, _, out = copy.test(timeout, excluded)
                 if status == "passed":
                     rec.update(status="survived")
                 elif status == "no-tests":
