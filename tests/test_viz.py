@@ -121,6 +121,18 @@ def test_every_kind_loads_with_its_levels(kinds):
     np.testing.assert_allclose(m.levels[1].time, m.levels[0].time)
 
 
+def test_a_diverged_simulation_is_shown_up_to_its_last_finite_state(kinds, tmp_path):
+    from locomo import viz
+
+    a, summary = results.load(kinds["simulated"])
+    a = {k: v for k, v in a.items() if k != "run_id"}
+    a["xs"] = np.asarray(a["xs"]).copy()
+    a["xs"][40:] = np.nan
+    m = viz.load_motion(write(tmp_path, "fell", a, {"robot": "anymal"}))
+    assert [len(lv.time) for lv in m.levels] == [40, 40] and len(m.levels[0].us) == 39
+    assert np.all(np.isfinite(m.levels[0].xs))
+
+
 # ------------------------------------------------------------------ plots
 def _png_is_a_figure(path):
     from PIL import Image

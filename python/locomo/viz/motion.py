@@ -220,6 +220,19 @@ def _simulated_aliases(arrays, summary):
             arrays.setdefault("plan_time", arrays["time"])
     if "friction_coefficient" not in arrays and summary.get("friction_mu") is not None:
         arrays["friction_coefficient"] = np.array(float(summary["friction_mu"]))
+    # a simulation that diverged ends on non-finite states: show it up to the last finite one
+    try:
+        xs = np.asarray(arrays["xs"], dtype=float)
+    except (TypeError, ValueError):
+        return arrays
+    finite = np.all(np.isfinite(xs), axis=1) if xs.ndim == 2 else np.ones(0, bool)
+    if xs.ndim == 2 and len(xs) > 1 and finite[0] and not finite.all():
+        n = int(np.argmin(finite))
+        for key in ("xs", "time", "plan_xs", "plan_time"):
+            if key in arrays and np.ndim(arrays[key]) >= 1 and len(arrays[key]) == len(xs):
+                arrays[key] = np.asarray(arrays[key])[:n]
+        if "us" in arrays and len(arrays["us"]) >= n:
+            arrays["us"] = arrays["us"][: n - 1]
     return arrays
 
 
