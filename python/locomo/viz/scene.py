@@ -355,7 +355,8 @@ def _draw_level(scene, level, prefix, offset):
         for k, t in zip(frames, times):
             scene.key((prefix, "com"), t, position=com[k] + shift)
     if len(level.footstep_targets):
-        v, f = frustum_mesh(0.035, 0.035, -0.002, 0.002)
+        r = 0.035 * height / 0.45  # ANYmal-sized discs for a 0.45 m CoM height
+        v, f = frustum_mesh(r, r, -0.002, 0.002)
         for j, p in enumerate(level.footstep_targets):
             scene.mesh((prefix, "footstep_targets", str(j)), v, f, TARGET_COLOR)
             M = np.eye(4)
