@@ -164,7 +164,8 @@ class Copy:
         p = run(cmd, cwd=self.src, env=env)
         secs = time.time() - t0
         out = p.stdout + p.stderr
-        failed = re.findall(r"^(?:FAILED|ERROR) (\S+?)(?: - .*)?$", out, re.M)
+        # short summary lines: "FAILED <node id> - <message>" (ids may hold spaces: parametrized)
+        failed = re.findall(r"^(?:FAILED|ERROR) (.+?)(?: - .*)?$", out, re.M)
         if p.returncode == 0:
             return "passed", None, secs, out
         if p.returncode in (124, 137):
@@ -207,7 +208,7 @@ def write_report(path, results, mutations):
                      f"{100 * (len(killed) + len(equivalent)) / valid:.1f} % killed or equivalent")
     commits = sorted({r["commit"][:10] for r in rows})
     lines += [f"- tree commits the mutants were made from: {', '.join(commits) or '-'}",
-              f"- tests failing before any mutation at the last run's commit, left out: "
+              f"- test files failing before any mutation at the last run's commit, left out: "
               f"{', '.join(baseline.get('excluded', [])) or 'none'}", "",
               "| id | area | status | killed by | s |", "|---|---|---|---|---:|"]
     for m in mutations:
@@ -282,7 +283,8 @@ def main():
     status, failed, secs, out = copy.test(args.timeout, first_failure=False)
     if status not in ("passed", "failed"):
         sys.exit(f"the unmutated suite does not run in the copy ({status}):\n{out[-3000:]}")
-    excluded = failed if status == "failed" else []
+    # whole files: a file with work in progress may fail in several tests, some only after others
+    excluded = sorted({f.split("::")[0] for f in failed}) if status == "failed" else []
     results["_baseline"] = {"commit": head, "excluded": excluded, "seconds": secs}
     save_results(results_path, results)
     log(f"baseline: suite runs in {secs:.0f} s; failing at HEAD, left out: {excluded or 'none'}")
@@ -331,7 +333,8 @@ def main():
                 elif status == "no-tests":
                     rec.update(status="error", detail=out[-600:])
                 else:
-                    rec.update(status="killed", killed_by=(failed[0] if isinstance(failed, list) else failed) or status)
+                    rec.update(status="killed", killed_by=(failed[0] if isinstance(failed, list) else failed) or status,
+                               detail=out[-400:])
         finally:
             path.write_text(original)
         rec["seconds"] = time.time() - t0
