@@ -134,6 +134,7 @@ def test_one_iteration_against_reference(name, cls):
     for t in range(problem.T + 1):
         assert rel(solver.Vx[t], Vx[t]) < tol, ("Vx", t)
         assert rel(solver.Vxx[t], Vxx[t]) < tol, ("Vxx", t)
+    assert solver.stop == pytest.approx(sum(q @ q for q in Qu), rel=1e-8)  # stopping criterion Σ ‖Qu‖²
     d1, d2 = expected_improvement(problem, fs, ks, Ks)
     assert solver.d1 == pytest.approx(d1, rel=1e-8, abs=1e-10)
     assert solver.d2 == pytest.approx(d2, rel=1e-8, abs=1e-10)
@@ -154,6 +155,8 @@ def test_one_iteration_against_reference(name, cls):
     else:
         pytest.fail("the reference accepts no step")
     assert solver.step_length == alpha
+    # regularization after the step: ÷ reg_factor (10) after a long step, × 10 after a tiny one
+    assert solver.regularization == pytest.approx(REG / 10 if alpha > 0.5 else REG * 10 if alpha <= 0.01 else REG)
     assert solver.cost == pytest.approx(cost, rel=1e-9)
     assert rel(np.concatenate(solver.xs), np.concatenate(xs_t)) < 1e-8
     assert rel(np.concatenate(solver.us), np.concatenate(us_t)) < 1e-8
