@@ -66,6 +66,10 @@ class MPC(Controller):
         self.impulse = [hasattr(m, "impulses") for m in models]
         self.start = None       # first node of the current window
         self.solver = None
+        self.problem = None
+        self.term = None
+        self.reuse_problem = hasattr(locomo.ShootingProblem, "circular_append")
+        self.reuse_solver = self.reuse_problem
         self.next_tick = 0.0
         self.tick_ms = []       # per tick: window problem + warm start + solve
         self.build_ms = []      # of which building the window problem
@@ -74,13 +78,28 @@ class MPC(Controller):
         self.iterations = []
         self.statuses = {}
 
-    # the one function to switch to problem.circular_append / update_model once they exist
     def window_problem(self, x, s):
-        """The ShootingProblem from node s over the horizon, starting at the measured x."""
+        """The problem over nodes [s, s + H) starting at the measured x, its terminal node the first
+        support node from s + H on (a touchdown there is left out), and the end s + H.
+
+        With `problem.circular_append` (and `reuse_problem`), the previous tick's problem is shifted
+        by the nodes elapsed, reusing its buffers; otherwise a new ShootingProblem is built."""
         end = s + self.H
-        while self.impulse[end]:   # the terminal node must be a support node
-            end += 1
-        return self.locomo.ShootingProblem(np.asarray(x), self.models[s:end], self.models[end]), end
+        term = end
+        while self.impulse[term]:
+            term += 1
+        problem = self.problem
+        if self.reuse_problem and problem is not None and 0 <= s - self.start <= self.H:
+            for i in range(self.start + self.H, end):
+                problem.circular_append(self.models[i])
+            if term != self.term:
+                problem.update_terminal_model(self.models[term])
+            problem.x0 = np.asarray(x)
+        else:
+            problem = self.locomo.ShootingProblem(np.asarray(x), self.models[s:end], self.models[term])
+            self.solver = None   # a solver belongs to one problem
+        self.problem, self.term = problem, term
+        return problem, end
 
     def node_at(self, t):
         """First window node at time t: an impulse node at exactly t comes first."""
@@ -90,21 +109,22 @@ class MPC(Controller):
     def tick(self, t, x):
         t0, c0 = time.perf_counter(), time.thread_time()
         s = self.node_at(t)
+        prev = (self.solver, self.start)
         problem, end = self.window_problem(x, s)
         self.build_ms.append(1e3 * (time.perf_counter() - t0))
         n = end - s
-        if self.solver is None:
+        if prev[0] is None:
             init_xs = [np.asarray(v) for v in self.ref_xs[s:end + 1]]
             init_us = [np.asarray(u) for u in self.ref_us[s:end]]
         else:
-            shift = s - self.start
-            prev_xs, prev_us = list(self.solver.xs), list(self.solver.us)
+            shift = s - prev[1]
+            prev_xs, prev_us = list(prev[0].xs), list(prev[0].us)
             init_xs = prev_xs[shift:][: n + 1]
             init_us = prev_us[shift:][:n]
             init_xs += [np.asarray(v) for v in self.ref_xs[s + len(init_xs):end + 1]]
             init_us += [np.asarray(u) for u in self.ref_us[s + len(init_us):end]]
         init_xs[0] = np.asarray(x)
-        solver = self.solver_class(problem)
+        solver = self.solver if (self.reuse_solver and self.solver is not None) else self.solver_class(problem)
         solver.solve(init_xs, init_us, self.max_iter)
         if not all(np.all(np.isfinite(u)) for u in solver.us):
             raise FloatingPointError(f"MPC solve at t={t:.3f} s gave non-finite controls ({solver.status})")
