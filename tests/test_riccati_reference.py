@@ -160,3 +160,61 @@ def test_one_iteration_against_reference(name, cls):
     assert solver.cost == pytest.approx(cost, rel=1e-9)
     assert rel(np.concatenate(solver.xs), np.concatenate(xs_t)) < 1e-8
     assert rel(np.concatenate(solver.us), np.concatenate(us_t)) < 1e-8
+
+
+def box_riccati(problem, us, fs, reg):
+    """Box-(F)DDP's backward pass on one-control nodes (Tassa et al. 2014): k = the box-clamped Newton
+    step (exact for nu = 1), K = 0 where k is clamped with Qu pushing outwards, and the value update
+    for a general (k, K): Vx = Qx + Kᵀ Quu k + Kᵀ Qu + Quxᵀ k, Vxx = Qxx + Kᵀ Quu K + Kᵀ Qux + Quxᵀ K.
+    Also the stopping criterion: Σ Qu² over the rows not pushed against a bound."""
+    T, rd, td = problem.T, problem.running_datas, problem.terminal_data
+    V = td.Lxx + reg * np.eye(len(td.Lx))
+    v = np.array(td.Lx)
+    Vxx, ks, Ks, stop, clamped = [V], [], [], 0.0, 0
+    for t in reversed(range(T)):
+        d, m = rd[t], problem.running_models[t]
+        vp = v + V @ fs[t + 1]
+        Qxx = d.Lxx + d.Fx.T @ V @ d.Fx
+        Qux = d.Lxu.T + d.Fu.T @ V @ d.Fx
+        Quu = d.Luu + d.Fu.T @ V @ d.Fu + reg * np.eye(1)
+        Qx, Qu = d.Lx + d.Fx.T @ vp, d.Lu + d.Fu.T @ vp
+        lo, hi = m.u_lb - us[t], m.u_ub - us[t]
+        k = np.clip(-Qu / Quu[0, 0], lo, hi)
+        g = Quu @ k + Qu
+        on_bound = bool((k[0] <= lo[0] and g[0] > 0) or (k[0] >= hi[0] and g[0] < 0))
+        K = np.zeros_like(Qux) if on_bound else -Qux / Quu[0, 0]
+        clamped += int(on_bound)
+        pushed = bool((lo[0] >= 0 and Qu[0] > 0) or (hi[0] <= 0 and Qu[0] < 0))
+        stop += 0.0 if pushed else float(Qu @ Qu)
+        v = Qx + K.T @ Quu @ k + K.T @ Qu + Qux.T @ k
+        V = Qxx + K.T @ Quu @ K + K.T @ Qux + Qux.T @ K
+        V = 0.5 * (V + V.T) + reg * np.eye(len(v))
+        Vxx.insert(0, V)
+        ks.insert(0, k)
+        Ks.insert(0, K)
+    return Vxx, ks, Ks, stop, clamped
+
+
+@pytest.mark.parametrize("cls", [locomo.SolverBoxFDDP, locomo.SolverBoxDDP])
+def test_box_iteration_against_reference(cls):
+    """Box-(F)DDP on the cart-pole with |u| ≤ 0.4: some steps clamp at the lower, some at the upper bound."""
+    problem, xs, us = cartpole(locomo.IntegratedActionModelEuler)
+    for m in problem.running_models:
+        m.set_control_bounds(np.array([-0.4]), np.array([0.4]))
+    solver = cls(problem)
+    solver.solve(xs, us, 0, False, REG)
+    us0, fs = [np.array(u) for u in solver.us], [np.array(f) for f in solver.fs]
+    if solver.is_feasible:
+        fs = [np.zeros_like(f) for f in fs]
+    Vxx, ks, Ks, stop, clamped = box_riccati(problem, us0, fs, REG)
+    ks_solver = np.concatenate(solver.k)
+    sign = np.sign(ks_solver @ np.concatenate(ks))
+    assert clamped >= 2 and sign != 0
+    for t in range(problem.T):
+        assert rel(sign * solver.k[t], ks[t]) < 1e-8, ("k", t)
+        assert rel(sign * solver.K[t], Ks[t]) < 1e-8, ("K", t)
+    for t in range(problem.T + 1):
+        assert rel(solver.Vxx[t], Vxx[t]) < 1e-8, ("Vxx", t)
+    assert solver.stop == pytest.approx(stop, rel=1e-8)
+    k_all = np.concatenate(ks)
+    assert np.any(k_all <= -0.4 - np.concatenate(us0) + 1e-12) and np.any(k_all >= 0.4 - np.concatenate(us0) - 1e-12)
