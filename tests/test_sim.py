@@ -116,6 +116,32 @@ def test_trot_under_mpc(trot_plan):
     assert abs(arrays["xs"][-1][0] - arrays["xs"][0][0] - planned) < 0.01
 
 
+def test_mpc_shifted_problem_equals_rebuilt(trot_plan):
+    """Shifting the horizon (problem.circular_append) gives the trajectory that rebuilding it gives."""
+    from locomo.sim import mpc
+
+    if not hasattr(locomo.ShootingProblem, "circular_append"):
+        pytest.skip("this build has no ShootingProblem.circular_append")
+    runs = []
+    for reuse in (False, True):
+        sm = sim_model.build("anymal", trot_plan.xs[0])
+        ctrl = mpc.MPC(trot_plan, sm, 0.15)
+        ctrl.reuse_problem = ctrl.reuse_solver = reuse
+        runs.append(sim_run.simulate(trot_plan, ctrl, duration=0.15, sim_model=sm)[0]["xs"])
+    # the same up to rounding (two solves of one problem already differ by ~1e-9); a node off by one
+    # would differ by ~1e-2
+    assert np.abs(runs[0] - runs[1]).max() < 1e-6
+
+
+def test_biped_mpc_ticks_inside_nodes():
+    """Talos' 30 ms nodes: MPC ticks every 15 ms, the horizon starting inside a node."""
+    plan = sim_plan.solve_scenario("talos_legs_walk")
+    arrays, summary = sim_run.simulate(plan, "mpc", duration=0.3)
+    assert summary["mpc_period_s"] == pytest.approx(0.015)
+    assert summary["mpc_ticks"] == 20
+    assert not summary["fell"] and summary["max_base_error_m"] < 0.02, summary
+
+
 def test_open_loop_trot_falls(trot_plan):
     _, summary = sim_run.simulate(trot_plan, "open-loop", duration=trot_plan.duration + 0.5)
     assert summary["fell"]

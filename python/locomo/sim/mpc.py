@@ -17,6 +17,7 @@ import numpy as np
 from .controllers import Controller, policy
 
 HORIZON_S = 0.5
+MAX_PERIOD = 0.02   # s between two solves at most
 MAX_ITER = 3   # Solo12's trot falls with 2 (and with 4), stands with 3; ANYmal's gaits: the same with 2 or 3
 
 
@@ -32,7 +33,8 @@ class MPC(Controller):
             raise ValueError(f"horizon must be in (0, 10] s, got {horizon}")
         self.locomo = locomo
         dt = float(np.max(plan.dts))
-        self.period = dt
+        # ticks every node, or every half node for the bipeds' 30 ms nodes (at most MAX_PERIOD)
+        self.period = dt / math.ceil(dt / MAX_PERIOD - 1e-9)
         max_iter = MAX_ITER if max_iter is None else max_iter
         if not (isinstance(max_iter, int) and 1 <= max_iter <= 100):
             raise ValueError(f"max_iter must be an integer in [1, 100], got {max_iter!r}")
@@ -68,6 +70,7 @@ class MPC(Controller):
         self.solver = None
         self.problem = None
         self.term = None
+        self.window_t0 = 0.0    # start time of the window's first node (a tick inside a node: the tick)
         self.reuse_problem = hasattr(locomo.ShootingProblem, "circular_append")
         self.reuse_solver = self.reuse_problem
         self.next_tick = 0.0
@@ -78,9 +81,16 @@ class MPC(Controller):
         self.iterations = []
         self.statuses = {}
 
-    def window_problem(self, x, s):
-        """The problem over nodes [s, s + H) starting at the measured x, its terminal node the first
-        support node from s + H on (a touchdown there is left out), and the end s + H.
+    def partial_node(self, k, t):
+        """Node k from t to its end: its differential model integrated over the time left, so that a
+        tick inside a node (the bipeds' 30 ms nodes, ticks every 15 ms) starts the horizon at t."""
+        m = self.models[k]
+        return type(m)(m.differential, float(self.times[k + 1] - t))
+
+    def window_problem(self, x, s, t=None):
+        """The problem over nodes [s, s + H) starting at the measured x (node s from time t on when t
+        lies inside it), its terminal node the first support node from s + H on (a touchdown there is
+        left out), and the end s + H.
 
         With `problem.circular_append` (and `reuse_problem`), the previous tick's problem is shifted
         by the nodes elapsed, reusing its buffers; otherwise a new ShootingProblem is built."""
@@ -88,29 +98,41 @@ class MPC(Controller):
         term = end
         while self.impulse[term]:
             term += 1
+        first = self.partial_node(s, t) if t is not None else None
         problem = self.problem
         if self.reuse_problem and problem is not None and 0 <= s - self.start <= self.H:
             for i in range(self.start + self.H, end):
                 problem.circular_append(self.models[i])
+            if first is not None:
+                problem.update_model(0, first)
             if term != self.term:
                 problem.update_terminal_model(self.models[term])
             problem.x0 = np.asarray(x)
         else:
-            problem = self.locomo.ShootingProblem(np.asarray(x), self.models[s:end], self.models[term])
+            models = self.models[s:end]
+            if first is not None:
+                models[0] = first
+            problem = self.locomo.ShootingProblem(np.asarray(x), models, self.models[term])
             self.solver = None   # a solver belongs to one problem
         self.problem, self.term = problem, term
         return problem, end
 
     def node_at(self, t):
-        """First window node at time t: an impulse node at exactly t comes first."""
+        """(first window node at time t, whether t lies strictly inside it). An impulse node at
+        exactly t comes first."""
         s = int(np.searchsorted(self.times, t - 1e-9, side="left"))
-        return min(s, len(self.models) - self.H - 3)
+        inside = s > 0 and self.times[s] > t + 1e-9
+        if inside:
+            s -= 1
+        last = len(self.models) - self.H - 3
+        return (last, False) if s > last else (s, inside)
 
     def tick(self, t, x):
         t0, c0 = time.perf_counter(), time.thread_time()
-        s = self.node_at(t)
+        s, inside = self.node_at(t)
         prev = (self.solver, self.start)
-        problem, end = self.window_problem(x, s)
+        problem, end = self.window_problem(x, s, t if inside else None)
+        self.window_t0 = t if inside else float(self.times[s])
         self.build_ms.append(1e3 * (time.perf_counter() - t0))
         n = end - s
         if prev[0] is None:
@@ -146,8 +168,9 @@ class MPC(Controller):
         solver = self.solver
         if not self.feedback:
             return np.asarray(solver.us[j])
-        dt = self.times[self.start + j + 1] - self.times[self.start + j]
-        alpha = min(max((t - self.times[self.start + j]) / dt, 0.0), 1.0) if dt > 0 else 0.0
+        t_start = self.window_t0 if j == 0 else self.times[self.start + j]
+        dt = self.times[self.start + j + 1] - t_start
+        alpha = min(max((t - t_start) / dt, 0.0), 1.0) if dt > 0 else 0.0
         state = self.plan.state
         x_ref = state.integrate(solver.xs[j], alpha * state.diff(solver.xs[j], solver.xs[j + 1]))
         return policy(solver, j, x, x_ref=x_ref, u_ref=solver.us[j])
