@@ -117,20 +117,22 @@ def test_trot_under_mpc(trot_plan):
 
 
 def test_mpc_shifted_problem_equals_rebuilt(trot_plan):
-    """Shifting the horizon (problem.circular_append) gives the trajectory that rebuilding it gives."""
+    """Shifting the horizon (problem.circular_append, update_model for the bipeds' partial first node)
+    gives the trajectory that rebuilding it gives."""
     from locomo.sim import mpc
 
     if not hasattr(locomo.ShootingProblem, "circular_append"):
         pytest.skip("this build has no ShootingProblem.circular_append")
-    runs = []
-    for reuse in (False, True):
-        sm = sim_model.build("anymal", trot_plan.xs[0])
-        ctrl = mpc.MPC(trot_plan, sm, 0.15)
-        ctrl.reuse_problem = ctrl.reuse_solver = reuse
-        runs.append(sim_run.simulate(trot_plan, ctrl, duration=0.15, sim_model=sm)[0]["xs"])
-    # the same up to rounding (two solves of one problem already differ by ~1e-9); a node off by one
-    # would differ by ~1e-2
-    assert np.abs(runs[0] - runs[1]).max() < 1e-6
+    for plan, duration in ((trot_plan, 0.15), (sim_plan.solve_scenario("talos_legs_walk"), 0.1)):
+        runs = []
+        for reuse in (False, True):
+            sm = sim_model.build(plan.robot_name, plan.xs[0])
+            ctrl = mpc.MPC(plan, sm, duration)
+            ctrl.reuse_problem = ctrl.reuse_solver = reuse
+            runs.append(sim_run.simulate(plan, ctrl, duration=duration, sim_model=sm)[0]["xs"])
+        # the same up to rounding (two solves of one problem already differ by ~1e-9); a node off by
+        # one would differ by ~1e-2
+        assert np.abs(runs[0] - runs[1]).max() < 1e-6, plan.name
 
 
 def test_biped_mpc_ticks_inside_nodes():
