@@ -144,6 +144,20 @@ def test_biped_mpc_ticks_inside_nodes():
     assert not summary["fell"] and summary["max_base_error_m"] < 0.02, summary
 
 
+def test_torque_limited_plan(trot_plan):
+    """--torque-limits: effort limits as control bounds, Box-FDDP. The trot stays within ANYmal's
+    80 N m, so the bounded plan is the unbounded one; the MPC uses the box solver too."""
+    from locomo.sim import mpc
+
+    plan = sim_plan.solve_scenario("anymal_trot", torque_limits=True)
+    assert plan.torque_limits and plan.solver.status == "converged", plan.solver.status_message
+    assert plan.solver.cost == pytest.approx(trot_plan.solver.cost, rel=1e-6)
+    assert max(np.abs(u).max() for u in plan.us if len(u)) <= 80.0
+    assert all(m.has_control_bounds for m in plan.problem.running_models if m.nu)
+    ctrl = mpc.MPC(plan, sim_model.build("anymal", plan.xs[0]), 0.1)
+    assert ctrl.solver_class is locomo.SolverBoxFDDP
+
+
 def test_open_loop_trot_falls(trot_plan):
     _, summary = sim_run.simulate(trot_plan, "open-loop", duration=trot_plan.duration + 0.5)
     assert summary["fell"]
