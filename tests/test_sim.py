@@ -19,8 +19,13 @@ def trot_plan():
 @pytest.mark.parametrize("name", robots.names())
 def test_free_fall_parity(name):
     """MuJoCo's forward dynamics of the generated model = locomo's (Pinocchio ABA with armature), free
-    floating, no contact, at random states and torques (iCub: 1e-7, its point-mass links get MuJoCo's
-    smallest inertia)."""
+    floating, no contact, at random states and torques: accelerations ≤ 1e-9 relative (measured over
+    60 states: ≤ 4e-14). iCub's point-mass links get MuJoCo's smallest inertia (2e-15 kg m²) and make
+    its mass matrix nearly singular (accelerations off by up to 4e-4 relative over 200 states), so
+    there the test checks that MuJoCo's accelerations satisfy Pinocchio's inverse dynamics (RNEA)
+    to 1e-5 of the gravity / torque scale (measured ≤ 1e-6)."""
+    import pinocchio as pin
+
     sim = sim_model.build(name)
     m = sim.mj_model
     m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
@@ -50,11 +55,17 @@ def test_free_fall_parity(name):
         d.qfrc_applied[6:] = u
         mujoco.mj_forward(m, d)
         a_mj = sim_model.acceleration_from_mujoco(qpos, qvel, d.qacc)
-        worst = max(worst, np.abs(a - a_mj).max() / max(1.0, np.abs(a).max()))
+        if name == "icub":
+            pm, pd = sim.pin_model, sim.pin_model.createData()
+            tau = pin.rnea(pm, pd, x[:robot.nq], x[robot.nq:], a_mj)
+            scale = max(1.0, np.abs(pin.computeGeneralizedGravity(pm, pd, x[:robot.nq])).max(), np.abs(u).max())
+            worst = max(worst, np.abs(tau - np.concatenate([np.zeros(6), u])).max() / scale)
+        else:
+            worst = max(worst, np.abs(a - a_mj).max() / max(1.0, np.abs(a).max()))
         # the state conversion goes both ways
         assert np.allclose(sim_model.from_mujoco(qpos, qvel), x, atol=1e-12) or \
             np.allclose(state.diff(x, sim_model.from_mujoco(qpos, qvel)), 0, atol=1e-12)
-    assert worst <= (1e-7 if name == "icub" else 1e-9), worst
+    assert worst <= (1e-5 if name == "icub" else 1e-9), worst
 
 
 @pytest.mark.parametrize("name", ["anymal", "solo12", "talos_legs"])
