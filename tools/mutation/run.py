@@ -40,7 +40,14 @@ from mutations import MUTATIONS  # noqa: E402
 # Fast, targeted tests first: most mutants die in the first seconds; the rest of the suite follows.
 TEST_ORDER = ["tests/test_hessians.py", "tests/test_riccati_reference.py", "tests/test_core_derivatives.py",
               "tests/test_solvers.py",
-              "tests/test_multibody_dynamics.py", "tests/test_multibody_residuals.py", "tests"]
+              "tests/test_multibody_dynamics.py", "tests/test_multibody_residuals.py"]
+
+
+def test_files(src):
+    """TEST_ORDER, then the suite's other test files (as files: a directory argument would make pytest
+    collect everything in alphabetical order)."""
+    rest = sorted(str(p.relative_to(src)) for p in (src / "tests").glob("test_*.py"))
+    return [f for f in TEST_ORDER if (src / f).exists()] + [f for f in rest if f not in TEST_ORDER]
 
 
 def log(*a):
@@ -158,9 +165,10 @@ class Copy:
         """(status, first failing test, seconds, output); `excluded`: test ids (or files) left out."""
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1")
         t0 = time.time()
-        skip = [f"--deselect={t}" if "::" in t else f"--ignore={t}" for t in excluded]
+        skip = [f"--deselect={t}" for t in excluded if "::" in t]
+        files = [f for f in test_files(self.src) if f not in excluded]
         cmd = ["timeout", "-k", "10", str(timeout), str(self.py), "-m", "pytest", *(["-x"] if first_failure else []),
-               "-q", "-p", "no:cacheprovider", *skip, *TEST_ORDER]
+               "-q", "-p", "no:cacheprovider", *skip, *files]
         p = run(cmd, cwd=self.src, env=env)
         secs = time.time() - t0
         out = p.stdout + p.stderr
