@@ -59,6 +59,26 @@ class Plan:
         return set(self.support[self.node_at(t)])
 
 
+def friction_demand(plan):
+    """(max ‖f_t‖ / f_n, number of pulling contacts f_n < 0) over the plan's stance nodes, from the
+    contact forces of its solver (world-aligned contacts: f_z is normal to the flat ground)."""
+    from locomo.scenarios.legged import contact_forces
+
+    from locomo import robots
+
+    width = 6 if robots.info(plan.robot_name).kind == "biped" else 3   # 6D contacts: (force, torque)
+    worst, pulling = 0.0, 0
+    for k, f in enumerate(contact_forces(plan.solver)["contact_forces"]):
+        if plan.impulse[k] or len(f) == 0:
+            continue
+        for fi in np.asarray(f).reshape(-1, width):
+            if fi[2] < 0:
+                pulling += 1
+            elif fi[2] > 1e-6:
+                worst = max(worst, float(np.linalg.norm(fi[:2]) / fi[2]))
+    return worst, pulling
+
+
 def node_support(model, feet):
     """The feet in contact (or landing) in one node."""
     if hasattr(model, "impulses"):

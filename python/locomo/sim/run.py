@@ -6,6 +6,7 @@ import time
 import numpy as np
 
 from . import model as sim_model_module
+from . import plan as sim_plan_module
 from .controllers import CONTROLLERS
 
 CONTROLLER_NAMES = ("open-loop", "pd", "riccati", "mpc")
@@ -152,6 +153,12 @@ def simulate(plan, controller="mpc", duration=None, sim_model=None, record_every
         "wall_time_s": wall,
         "real_time_factor": simulated / wall if wall > 0 else None,
     }
+    try:
+        demand, pulling = sim_plan_module.friction_demand(plan)
+        # what the plan asks of the ground: beyond μ, the feet must slide in the simulation
+        summary.update(plan_max_friction_ratio=demand / mu, plan_pulling_contacts=pulling)
+    except Exception:  # a plan without contact forces (a custom solver)
+        pass
     if hasattr(ctrl, "tick_ms") and ctrl.tick_ms:
         ticks = np.array(ctrl.tick_ms)
         summary.update(mpc_solve_ms_median=float(np.median(ticks)), mpc_solve_ms_max=float(ticks.max()),
