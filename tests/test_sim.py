@@ -227,6 +227,8 @@ def test_cli_simulates_a_results_file(tmp_path, capsys):
     assert not report["fell"] and report["max_base_error_m"] < 0.05
     arrays, summary = locomo.results.load(tmp_path / "anymal_trot_sim_pd.npz")
     assert arrays["xs"].shape[1] == 37 and summary["run_id"] == report["run_id"]
+    rc, _, err = run_cli(["simulate", str(tmp_path / "anymal_trot_sim_pd.npz")], capsys)
+    assert rc == 2 and "not a plan" in err
 
 
 def test_gif_renders_the_robot(tmp_path):

@@ -31,6 +31,9 @@ def load_plan(target, torque_limits=False):
         if not is_file:
             return sim_plan.solve_scenario(target, torque_limits=torque_limits)
         arrays, summary = results.load(target)
+        if summary.get("kind") == "simulated":
+            raise CliError(f"'{target}' is a simulation's result, not a plan: give the `locomo solve` "
+                           "results file or the scenario's name")
         name = summary.get("scenario")
         if not name:
             raise CliError(f"'{target}' names no scenario (its JSON summary is missing)")
