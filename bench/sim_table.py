@@ -5,7 +5,6 @@ open-loop torques, u* + joint PD, the Riccati policy and MPC. Writes results/sim
 prints the markdown table. `make sim-table` runs it (a few minutes on one core).
 """
 import argparse
-import os
 import sys
 
 import numpy as np
