@@ -195,6 +195,16 @@ def test_bad_input(trot_plan):
         sim_plan.solve_scenario("cartpole")
     with pytest.raises(ValueError, match="unknown scenario"):
         sim_plan.solve_scenario("anymal_trott")
+    with pytest.raises(ValueError, match="max_iter"):
+        sim_plan.solve_scenario("anymal_trot", max_iter=-1)
+    with pytest.raises(TypeError, match="plan must be"):
+        sim_run.simulate("anymal_trot", "pd", duration=0.1)
+    with pytest.raises(ValueError, match="horizon"):
+        from locomo.sim import mpc
+        mpc.MPC(trot_plan, sim_model.build("anymal", trot_plan.xs[0]), 1.0, horizon=0.0)
+    with pytest.raises(ValueError, match="width"):
+        from locomo.sim import report
+        report.render_gif(trot_plan, {"xs": np.zeros((1, 37))}, "x.gif", width=0)
 
 
 def run_cli(argv, capsys):

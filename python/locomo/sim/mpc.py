@@ -29,6 +29,8 @@ class MPC(Controller):
         super().__init__(plan, sim_model)
         import locomo
 
+        if not (np.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration must be > 0 s, got {duration}")
         if not (np.isfinite(horizon) and 0 < horizon <= 10):
             raise ValueError(f"horizon must be in (0, 10] s, got {horizon}")
         self.locomo = locomo

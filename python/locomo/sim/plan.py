@@ -135,6 +135,10 @@ def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None, t
             raise ValueError(f"scenario '{name}' has no robot to simulate "
                              f"(legged scenarios: {', '.join(sorted(legged.SCENARIOS))})")
         scenarios.build(name)  # the unknown-name error, with the closest names
+    if max_iter is not None and not (isinstance(max_iter, int) and 0 <= max_iter <= 100000):
+        raise ValueError(f"max_iter must be an integer in [0, 100000], got {max_iter!r}")
+    if (xs is None) != (us is None):
+        raise ValueError("xs and us must be given together")
     robot_name, gait, params = legged.SCENARIOS[name]
     sc = scenarios.build(name, **{k: v for k, v in (("dt", dt), ("knots", knots)) if v is not None})
     builder = legged.builder_for(robot_name)

@@ -33,6 +33,11 @@ def plot(arrays, summary, path):
 def render_gif(plan, arrays, path, width=320, height=240, fps=25):
     """Replays the simulated states off-screen (MuJoCo's renderer, EGL) into a GIF. RuntimeError when
     off-screen OpenGL is not available."""
+    for arg, value in (("width", width), ("height", height), ("fps", fps)):
+        if not (isinstance(value, int) and 1 <= value <= 4096):
+            raise ValueError(f"{arg} must be an integer in [1, 4096], got {value!r}")
+    if len(arrays.get("xs", [])) == 0:
+        raise ValueError("arrays has no simulated states 'xs' to render")
     import mujoco
     from PIL import Image
 

@@ -37,6 +37,12 @@ def simulate(plan, controller="mpc", duration=None, sim_model=None, record_every
     states at the same times, torques, and the report's numbers."""
     import mujoco
 
+    from .plan import Plan
+
+    if not isinstance(plan, Plan):
+        raise TypeError(f"plan must be a locomo.sim.plan.Plan (from solve_scenario), got {type(plan).__name__}")
+    if not (isinstance(controller, str) or callable(controller)):
+        raise TypeError(f"controller must be a name ({', '.join(CONTROLLER_NAMES)}) or a callable (t, x) -> u")
     if duration is None:
         duration = plan.duration + STAND_AFTER_S
     if not (np.isfinite(duration) and 0 < duration <= MAX_DURATION_S):
