@@ -41,7 +41,8 @@ class MPC(Controller):
         if not (isinstance(max_iter, int) and 1 <= max_iter <= 100):
             raise ValueError(f"max_iter must be an integer in [1, 100], got {max_iter!r}")
         self.max_iter = max_iter
-        self.H = int(math.ceil(horizon / dt - 1e-9))
+        # nodes so that the horizon spans ≥ `horizon` even from a tick inside a node
+        self.H = int(math.ceil((horizon + dt - self.period) / dt - 1e-9))
         # the node sequence: the plan's running nodes, its terminal node, then standing nodes
         models = list(plan.problem.running_models) + [plan.problem.terminal_model]
         xs = list(plan.xs)
