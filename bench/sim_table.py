@@ -27,11 +27,12 @@ def main(argv=None):
     p.add_argument("--scenarios", nargs="*", default=sorted(legged.SCENARIOS))
     p.add_argument("--after", type=float, default=1.0, help="seconds simulated after the plan")
     p.add_argument("--out", default="results")
+    p.add_argument("--no-torque-limited", action="store_true", help="skip the torque-limited (Box-FDDP) plans")
     args = p.parse_args(argv)
     rows, table_rows = [], []
     for name in args.scenarios:
         cells = {}
-        for torque_limits in (False, True):
+        for torque_limits in (False,) if args.no_torque_limited else (False, True):
             plan = sim_plan.solve_scenario(name, torque_limits=torque_limits)
             for controller in (("mpc",) if torque_limits else CONTROLLERS):
                 _, s = sim_run.simulate(plan, controller, plan.duration + args.after)
@@ -44,12 +45,15 @@ def main(argv=None):
                       + (f"tick cpu {s['mpc_cpu_ms_median']:.1f} / {s['mpc_cpu_ms_max']:.1f} ms, wall "
                          f"{s['mpc_solve_ms_median']:.1f}, build {s['mpc_build_ms_median']:.1f}"
                          if "mpc_solve_ms_median" in s else ""), flush=True)
-        m, b = cells[("mpc", False)], cells[("mpc", True)]
+        m = cells[("mpc", False)]
+        b = cells.get(("mpc", True))
+        na = {"max_torque_ratio": float("nan"), "max_slip_m": float("nan")}
         table_rows.append(
-            f"| {name} | " + " | ".join(cell(cells[(c, False)]) for c in CONTROLLERS) + f" | {cell(b)} | "
+            f"| {name} | " + " | ".join(cell(cells[(c, False)]) for c in CONTROLLERS) +
+            f" | {cell(b) if b else 'not run'} | "
             f"{m['mpc_cpu_ms_median']:.1f} / {m['mpc_cpu_ms_max']:.1f} | "
-            f"{m['max_torque_ratio']:.2f} / {b['max_torque_ratio']:.2f} | "
-            f"{100 * m['max_slip_m']:.1f} / {100 * b['max_slip_m']:.1f} |")
+            f"{m['max_torque_ratio']:.2f} / {(b or na)['max_torque_ratio']:.2f} | "
+            f"{100 * m['max_slip_m']:.1f} / {100 * (b or na)['max_slip_m']:.1f} |")
     header = ("| scenario | open-loop | u* + joint PD | Riccati policy | MPC | MPC, torque-limited plan "
               "| MPC tick CPU ms (median / max) | MPC max |τ|/limit (plan / limited) "
               "| MPC max slip cm (plan / limited) |")
