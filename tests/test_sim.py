@@ -259,3 +259,23 @@ def test_gif_renders_the_robot(tmp_path):
     png = report.plot(arrays, summary, str(tmp_path / "a.png"))
     assert Image.open(png).size[0] > 100
     assert last.shape == first.shape
+
+
+def test_results_file_gains(tmp_path, trot_plan):
+    """A results file's "K" (Crocoddyl's sign) gives the solver's own policy."""
+    from locomo import results
+    from locomo.sim import command
+
+    K = [np.asarray(k) for k in trot_plan.solver.K]
+    if not hasattr(trot_plan.solver, "policy"):  # before the switch to Crocoddyl's sign
+        K = [-k for k in K]
+    results.save(str(tmp_path), "anymal_trot", {"xs": np.array(trot_plan.xs), "us": list(trot_plan.us), "K": K},
+                 {"scenario": "anymal_trot", "dt": 0.01})
+    plan = command.load_plan(str(tmp_path / "anymal_trot.npz"))
+    assert plan.gains is not None and len(plan.gains) == len(plan.us)
+    state = trot_plan.state
+    x = state.integrate(trot_plan.xs[3], np.full(state.ndx, 1e-3))
+    u_file = controllers.policy(plan.solver, 3, x, x_ref=plan.xs[3], gains=plan.gains, u_ref=plan.us[3])
+    u_solver = controllers.policy(trot_plan.solver, 3, x)
+    assert np.abs(u_file - trot_plan.us[3]).max() > 1e-3   # the feedback acts
+    assert np.allclose(u_file, u_solver, atol=1e-9)
