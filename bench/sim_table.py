@@ -55,7 +55,7 @@ def main(argv=None):
             f"{m['max_torque_ratio']:.2f} / {(b or na)['max_torque_ratio']:.2f} | "
             f"{100 * m['max_slip_m']:.1f} / {100 * (b or na)['max_slip_m']:.1f} |")
     header = ("| scenario | open-loop | u* + joint PD | Riccati policy | MPC | MPC, torque-limited plan "
-              "| MPC tick CPU ms (median / max) | MPC max |τ|/limit (plan / limited) "
+              "| MPC tick CPU ms (median / max) | MPC max \\|τ\\|/limit (plan / limited) "
               "| MPC max slip cm (plan / limited) |")
     table = "\n".join([header, "|---|---|---|---|---|---|---:|---:|---:|"] + table_rows)
     print()
