@@ -68,9 +68,13 @@ MUTATIONS = [
     m("euler-fu-split", "euler", CORE, "d.Fu.bottomRows(nv) = dt_ * dd.Fu;", "d.Fu.bottomRows(nv) = dd.Fu;",
       "Euler Fu (split tangent): ∂v'/∂u without dt.", 0),
     m("euler-fx-dense", "euler", CORE, "d.dx_dx.topRightCorner(nv, nv).diagonal().array() += dt_;",
-      "d.dx_dx.topRightCorner(nv, nv).diagonal().array() += 0.5 * dt_;", "Euler Fx (vector states): ∂q'/∂v halved.", 0),
+      "d.dx_dx.topRightCorner(nv, nv).diagonal().array() += 0.5 * dt_;", "Euler Fx (non-split states): ∂q'/∂v halved.", 0,
+      equivalent="unreachable with the library's states: this is the branch for states whose tangent does not "
+                 "split into (q, v), and StateVector and StateMultibody both split (split_tangent() is true); "
+                 "Python cannot define a State. Only a C++ State subclass could reach it."),
     m("euler-fu-dense", "euler", CORE, "d.dx_du.topRows(nv) = dd.Fu * (dt_ * dt_);", "d.dx_du.topRows(nv) = dd.Fu * dt_;",
-      "Euler Fu (vector states): ∂q'/∂u with dt instead of dt².", 0),
+      "Euler Fu (non-split states): ∂q'/∂u with dt instead of dt².", 0,
+      equivalent="unreachable with the library's states, as euler-fx-dense."),
     # ------------------------------------------------------------ cost sum, residual and activation Hessians
     m("costsum-stacked-sqrt", "costs", CORE, "const double s = std::sqrt(w * arr[r]);",
       "const double s = std::sqrt(w) * arr[r];", "Stacked Gauss–Newton rows scaled by Arrᵣᵣ instead of √Arrᵣᵣ.", 1),

@@ -257,6 +257,7 @@ def main():
     ap.add_argument("--stop-at", help="HH:MM (local time): start no new mutant after it")
     ap.add_argument("--list", action="store_true", help="list the mutations and check they apply to HEAD")
     ap.add_argument("--prepare", action="store_true", help="only make and build the copy")
+    ap.add_argument("--report-only", action="store_true", help="rewrite report.md from results.json")
     args = ap.parse_args()
 
     ids = [m["id"] for m in MUTATIONS]
@@ -274,6 +275,10 @@ def main():
                 ok = f"STALE: {e}"
             done = m["id"] in results and results[m["id"]]["key"] == mutation_key(m)
             print(f"{m['id']:40s} {m['area']:14s} {'done' if done else 'todo'}  {ok}")
+        return
+
+    if args.report_only:
+        write_report(report_path, results, MUTATIONS)
         return
 
     copy = Copy(args.workdir)
