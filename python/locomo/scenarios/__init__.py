@@ -52,4 +52,4 @@ def build(name, **options):
     return REGISTRY[name].build(**options)
 
 
-from . import legged, toys  # noqa: E402,F401  (registers the scenarios)
+from . import legged, maneuvers, toys  # noqa: E402,F401  (registers the scenarios)

@@ -1,0 +1,78 @@
+"""Dynamic maneuvers (issue 19): each converges from the trivial warm start and does what it should."""
+import numpy as np
+import pytest
+
+import locomo
+from locomo import scenarios
+from locomo.scenarios import maneuvers as M
+
+
+def solve(maneuver, max_iter=None):
+    solver = locomo.SolverFDDP(maneuver.problem)
+    solver.solve(maneuver.init_xs, maneuver.init_us, max_iter or maneuver.max_iter)
+    return solver
+
+
+@pytest.fixture(scope="module", params=["anymal", "talos_legs"])
+def jump(request):
+    params = M.ANYMAL_JUMP_OBSTACLE if request.param == "anymal" else M.TALOS_LEGS_JUMP_OBSTACLE
+    maneuver = M.jump_obstacle(request.param, **params)
+    solver = solve(maneuver)
+    return maneuver, solver, M.metrics(maneuver, solver)
+
+
+def test_jump_obstacle_converges_and_clears_the_box(jump):
+    maneuver, solver, m = jump
+    assert solver.status == "converged", solver.status_message
+    assert m["iterations"] < 150
+    assert m["landing_error"] < 0.01  # feet on their targets within 1 cm
+    assert m["feet_crossed_box"]
+    assert m["box_clearance"] >= 0.02  # every foot over the box is above it (clearance barrier: 3 cm)
+    assert m["peak_torque_over_limit"] < 1.05  # torque barrier: at the limit, not beyond
+    assert solver.gap_norm < 1e-6
+
+
+def test_jump_obstacle_flight_conserves_angular_momentum(jump):
+    maneuver, solver, m = jump
+    # the plan's torques re-simulated by RK4 at dt/50 conserve L about the CoM ...
+    assert m["flight_angular_momentum_rollout_drift"] < 1e-6
+    # ... the plan's symplectic Euler states don't exactly (an O(dt) discretization error)
+    assert 1e-4 < m["flight_angular_momentum_plan_drift"] < 0.3
+
+
+def test_jump_obstacle_barrier_is_what_lifts_the_feet():
+    """The same jump over a 1 mm box without clearance: the feet pass the box's place lower."""
+    def foot_height_over_box(maneuver):
+        solver = solve(maneuver)
+        assert solver.status == "converged"
+        return M.metrics(maneuver, solver)["box_clearance"] + maneuver.box.height
+
+    high = foot_height_over_box(M.jump_obstacle("talos_legs", **M.TALOS_LEGS_JUMP_OBSTACLE))
+    low = foot_height_over_box(M.jump_obstacle("talos_legs", **dict(M.TALOS_LEGS_JUMP_OBSTACLE, box_height=0.001,
+                                                                        clearance=0.0)))
+    assert high >= 0.05 + 0.02 and low < high - 0.02
+
+
+@pytest.mark.parametrize("argument, value", [
+    ("box_height", -0.1), ("box_depth", 0.0), ("jump_length", float("nan")), ("dt", 0.0),
+    ("flying_knots", 0), ("ground_knots", 2.5), ("torque_weight", -1.0), ("box_gap", "far")])
+def test_jump_obstacle_bad_parameters(argument, value):
+    params = dict(M.TALOS_LEGS_JUMP_OBSTACLE, **{argument: value})
+    with pytest.raises(ValueError, match=argument):
+        M.jump_obstacle("talos_legs", **params)
+
+
+def test_jump_obstacle_too_short_for_the_box():
+    with pytest.raises(ValueError, match="jump_length"):
+        M.jump_obstacle("anymal", **dict(M.ANYMAL_JUMP_OBSTACLE, jump_length=0.5))
+
+
+def test_jump_scenarios_registered_with_maneuver_extras():
+    for name in ("anymal_jump_obstacle", "talos_legs_jump_obstacle"):
+        assert name in scenarios.names()
+    sc = scenarios.build("talos_legs_jump_obstacle")
+    solver = locomo.SolverFDDP(sc.problem)
+    solver.solve(sc.init_xs, sc.init_us, sc.max_iter)
+    extras = sc.extras(solver)
+    assert extras["maneuver_landing_error"] < 0.01
+    assert extras["contact_force_world"].shape[0] == sc.problem.T
