@@ -58,6 +58,11 @@ def differential(kind):
     build, robot = kind.split("-")
     model, state, costs = (contact_model if build == "contact" else free_model)(robot)
     add_activation_kinds(costs, state, robots.feet(robot)[-1])
+    if build == "contact":  # a dense Arr on a residual of both x and u (the cost sum's dense path, Lxu)
+        foot = robots.feet(robot)[0]
+        costs.add("smooth_force", locomo.ResidualContactForce(state, foot, np.random.randn(6 if robot == "talos" else 3),
+                                                              model.nu), 0.4,
+                  locomo.ActivationSmoothAbs(6 if robot == "talos" else 3, 0.1))
     x = state.rand()
     aim_costs_near(costs, x)
     return model, x, np.random.randn(model.nu)
