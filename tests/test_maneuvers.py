@@ -76,3 +76,49 @@ def test_jump_scenarios_registered_with_maneuver_extras():
     extras = sc.extras(solver)
     assert extras["maneuver_landing_error"] < 0.01
     assert extras["contact_force_world"].shape[0] == sc.problem.T
+
+
+@pytest.fixture(scope="module")
+def astronaut_short():
+    """A short reorientation (30° in 2 s, 20 nodes); the full 360° runs in bench/maneuvers.py."""
+    maneuver = M.astronaut("talos", turn=30.0, duration=2.0, dt=0.1, stages=1)
+    solver, log = M.solve_maneuver(maneuver)
+    return maneuver, solver, M.metrics(maneuver, solver)
+
+
+def test_astronaut_turns_with_zero_angular_momentum(astronaut_short):
+    maneuver, solver, m = astronaut_short
+    assert solver.status == "converged", solver.status_message
+    assert m["rotation_error_deg"] < 1.0
+    assert abs(m["final_rotation_deg"][2] - 30.0) < 1.0
+    assert m["final_velocity_norm"] < 1e-2  # rest to rest
+    assert m["peak_torque_over_limit"] <= 1.01
+    # the plan's torques re-simulated at dt/50 (RK4) keep L about the CoM at zero: ≤ 1e-6 of the
+    # angular momentum the joints carry
+    assert m["flight_angular_momentum_rollout_drift"] < 1e-6
+    assert m["flight_angular_momentum_plan_drift"] < 1e-2
+
+
+def test_unwrapped_rotation_tells_360_from_0():
+    """A base turning 360° about z in 36 steps: unwrapped 360°, though the final quaternion is x0's."""
+    xs = []
+    for k in range(37):
+        a = np.radians(10.0 * k)
+        x = np.zeros(7)
+        x[3:7] = [0.0, 0.0, np.sin(a / 2), np.cos(a / 2)]
+        xs.append(x)
+    rotation = M.unwrapped_rotation(None, xs)
+    assert np.allclose(np.degrees(rotation[-1]), [0.0, 0.0, 360.0], atol=1e-9)
+    assert np.allclose(xs[-1][3:7], [0, 0, 0, -1.0])  # the same orientation as x0's
+
+
+@pytest.mark.parametrize("argument, value", [
+    ("turn", 0.0), ("turn", float("inf")), ("duration", -1.0), ("dt", 0.0), ("stages", 0), ("axis", "w"),
+    ("momentum_weight", -1.0), ("base_frame", "no_such_frame")])
+def test_astronaut_bad_parameters(argument, value):
+    with pytest.raises(ValueError, match=argument if argument != "base_frame" else "no_such_frame"):
+        M.astronaut("talos", **{argument: value})
+
+
+def test_astronaut_scenario_registered():
+    assert "talos_astronaut" in scenarios.names()

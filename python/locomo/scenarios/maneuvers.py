@@ -43,10 +43,42 @@ class Maneuver:
     flight_nodes: List[int] = field(default_factory=list)  # nodes without contact
     yaw_target: Optional[float] = None  # radians, unwrapped (astronaut)
     foot_half_length: float = 0.0
+    base_frame: str = ""
+    rotation_axis: int = 2  # world axis of yaw_target (0, 1, 2: x, y, z)
+    # continuation: problems solved before `problem`, each warm-starting the next (the first one from
+    # init_xs / init_us); empty for maneuvers solved directly
+    stages: list = field(default_factory=list)
 
-    def scenario(self):
-        return Scenario(self.name, self.problem, self.init_xs, self.init_us, max_iter=self.max_iter, dt=self.dt,
+    def scenario(self, verbose=True):
+        """The final problem, warm-started by the continuation stages (solved here, if any)."""
+        xs, us = self.init_xs, self.init_us
+        for i, stage in enumerate(self.stages):
+            solver = locomo.SolverFDDP(stage)
+            solver.solve(xs, us, self.max_iter)
+            xs, us = list(solver.xs), list(solver.us)
+            if verbose:
+                print(f"{self.name}: continuation stage {i + 1}/{len(self.stages) + 1}: {solver.status}, "
+                      f"{solver.iter} iterations", flush=True)
+        return Scenario(self.name, self.problem, xs, us, max_iter=self.max_iter, dt=self.dt,
                         extras=lambda solver: maneuver_extras(self, solver))
+
+
+def solve_maneuver(maneuver, max_iter=None, callbacks=()):
+    """Solves the continuation stages, then the maneuver's problem, by FDDP. Returns the last solver and
+    per-stage (status, iterations, seconds)."""
+    import time
+
+    xs, us = maneuver.init_xs, maneuver.init_us
+    log = []
+    for problem in maneuver.stages + [maneuver.problem]:
+        solver = locomo.SolverFDDP(problem)
+        if callbacks:
+            solver.set_callbacks(list(callbacks))
+        t0 = time.perf_counter()
+        solver.solve(xs, us, max_iter or maneuver.max_iter)
+        log.append((solver.status, solver.iter, time.perf_counter() - t0))
+        xs, us = list(solver.xs), list(solver.us)
+    return solver, log
 
 
 def _check(name, value, low=0.0, high=np.inf, strict_low=True):
@@ -156,6 +188,170 @@ TALOS_LEGS_JUMP_OBSTACLE = dict(box_height=0.05, box_depth=0.1, box_gap=0.08, ju
                                 dt=0.03, ground_knots=10, flying_knots=6, torque_weight=1e3)
 
 
+# ---------------------------------------------------------------------------------------- astronaut
+def _rotation_z(angle):
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def load_robot(name):
+    """robots.load(name), or example-robot-data's `human` / `bolt` through robots.load_urdf (they are not
+    in locomo.robots' table; human has no SRDF: its reference is the neutral configuration)."""
+    if name in robots.names():
+        return robots.load(name)
+    root = robots.robots_dir()
+    if name == "human":
+        return robots.load_urdf(f"{root}/human_description/robots/human.urdf", None, True, "human")
+    if name == "bolt":
+        return robots.load_urdf(f"{root}/bolt_description/robots/bolt.urdf",
+                                f"{root}/bolt_description/srdf/bolt.srdf", True, "bolt")
+    robots.info(name)  # ValueError with the closest names
+
+
+class FreeBody:
+    """What metrics and result_extras need of a builder, for a robot without contacts."""
+
+    mu = 1.0
+
+    def __init__(self, robot, reference=None):
+        self.robot = robot
+        self.state = locomo.StateMultibody(robot)
+        self.actuation = locomo.Actuation.floating_base(self.state)
+        self.nu = self.actuation.nu
+        self.feet = []
+        if reference is None:
+            q0 = np.zeros(robot.nq)
+            q0[6] = 1.0
+        else:
+            q0 = robot.reference_configuration(reference)
+        self.x_default = np.concatenate([q0, np.zeros(robot.nv)])
+        self._com = locomo.ResidualEvaluator(locomo.ResidualCoMPosition(self.state, np.zeros(3), 0))
+
+    def com(self, x):
+        return self._com.calc(x).r.copy()
+
+    def foot_positions(self, x):
+        return {}
+
+
+def astronaut(robot_name="talos", turn=360.0, duration=10.0, dt=0.05, stages=4, axis="z", base_frame=None,
+              rotation_weight=1e3, momentum_weight=1e3, torque_weight=1e2, name=None):
+    """Free fall, no contact, rest to rest: the base turns `turn` degrees about the world `axis` with the
+    limbs alone (thesis ch. 3.4, the astronaut reorientation; the system is non-holonomic: the angular
+    momentum stays zero).
+
+    Gravity: locomo's Robot has no gravity setter, so the robot falls freely under gravity. In a uniform
+    field the motion relative to the falling CoM is exactly that of zero gravity (gravity exerts no
+    moment about the CoM, and with zero torques the joints don't move): joint trajectories, base
+    orientation and angular momentum are those of zero gravity; only the base translation gets −½ g t²,
+    which no cost weighs.
+
+    Costs per node: the base orientation tracks Rz(ψ(t)) with ψ smooth from 0 to `turn` (zero rate at
+    both ends: the unwrapped rotation is tracked, 360° is not 0°), weight `rotation_weight`; the
+    angular momentum about the CoM is held at 0 (weight `momentum_weight`: the true dynamics conserve
+    it, the Euler discretization does not exactly, and without this cost the solver exploits that
+    error); joints near the reference, velocities small, joint position / velocity limits (barrier),
+    torques within the effort limits (barrier, `torque_weight`). Terminal: the rotation, joints at the
+    reference and every velocity zero, weighted 1e3 × more.
+    Continuation: `stages` problems with turns turn/stages, 2 turn/stages, …, turn, each warm-starting
+    the next; the first starts from x0 everywhere and zero torques."""
+    if isinstance(turn, bool) or not isinstance(turn, (int, float, np.floating)) or not np.isfinite(turn) \
+            or not 0 < abs(turn) <= 1080:
+        raise ValueError(f"turn must be a nonzero angle in degrees, |turn| ≤ 1080, got {turn!r}")
+    duration = _check("duration", duration, 0.0, 60.0)
+    dt = _check("dt", dt, 0.0, 0.5)
+    stages = _check_int("stages", stages, 1, 20)
+    if axis not in ("x", "y", "z"):
+        raise ValueError(f"axis must be 'x', 'y' or 'z', got {axis!r}")
+    for arg, value in (("rotation_weight", rotation_weight), ("momentum_weight", momentum_weight),
+                       ("torque_weight", torque_weight)):
+        _check(arg, value, 0.0, 1e9, strict_low=False)
+    knots = int(round(duration / dt))
+    if knots < 2 or knots > 5000:
+        raise ValueError(f"duration / dt must give 2 to 5000 nodes, got {knots} (duration {duration}, dt {dt})")
+    robot = load_robot(robot_name)
+    refs = robot.reference_configuration_names
+    body = FreeBody(robot, "half_sitting" if "half_sitting" in refs else None)
+    base_frame = base_frame or robot.frame_names[2]
+    robot.frame_id(base_frame)  # clear error for an unknown frame
+    st, nu, nq, nv = body.state, body.nu, robot.nq, robot.nv
+    x0 = body.x_default
+    lb, ub = locomo.state_limit_bounds(st)
+    limit = np.asarray(robot.effort_limit, dtype=float)[nv - nu:]
+    axis_index = "xyz".index(axis)
+    permute = np.roll(np.eye(3), axis_index - 2, axis=(0, 1))  # maps z onto the chosen axis
+    weights = np.array([0.0] * 6 + [1.0] * (nv - 6) + [0.0] * 3 + [1.0] * 3 + [1.0] * (nv - 6))
+
+    def node(angle, rate, terminal):
+        costs = locomo.CostSum(st, nu)
+        rotation = permute @ _rotation_z(angle) @ permute.T
+        costs.add("baseRotation", locomo.ResidualFrameRotation(st, base_frame, rotation, nu),
+                  rotation_weight * (1e3 if terminal else 1.0))
+        reference = x0.copy()
+        reference[nq + 3 + axis_index] = rate  # the base's angular velocity (its frame ≈ the world's)
+        costs.add("stateReg", locomo.ResidualState(st, reference, nu), 1e-1 * (1e4 if terminal else 1.0),
+                  locomo.ActivationWeightedQuadratic(weights))
+        costs.add("angularMomentum", locomo.ResidualCentroidalMomentum(st, np.zeros(6), nu), momentum_weight,
+                  locomo.ActivationWeightedQuadratic(np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])))
+        costs.add("stateBounds", locomo.ResidualState(st, st.zero(), nu), 1e3,
+                  locomo.ActivationQuadraticBarrier(lb, ub))
+        if not terminal:
+            costs.add("ctrlReg", locomo.ResidualControl(st, np.zeros(nu)), 1e-3)
+            if torque_weight > 0 and np.all(limit > 0):
+                costs.add("torqueLimit", locomo.ResidualControl(st, np.zeros(nu)), torque_weight,
+                          locomo.ActivationQuadraticBarrier(-limit, limit))
+        dam = locomo.DifferentialActionModelFreeFwdDynamics(st, body.actuation, costs)
+        return locomo.IntegratedActionModelEuler(dam, dt)
+
+    def problem(total):
+        # ψ(t) = total (t/T − sin(2π t/T) / 2π): from 0 to total, zero rate at both ends
+        T = knots * dt
+        angle = lambda t: total * (t / T - np.sin(2 * np.pi * t / T) / (2 * np.pi))
+        rate = lambda t: total / T * (1 - np.cos(2 * np.pi * t / T))
+        nodes = [node(angle(k * dt), rate(k * dt), False) for k in range(knots)]
+        return locomo.ShootingProblem(x0, nodes, node(total, 0.0, True))
+
+    total = np.radians(turn)
+    problems = [problem(total * (i + 1) / stages) for i in range(stages)]
+    return Maneuver(name or f"{robot_name}_astronaut", body, problems[-1], [x0] * (knots + 1),
+                    [np.zeros(nu)] * knots, dt, 300, [], None, {}, list(range(knots)), total,
+                    base_frame=base_frame, rotation_axis=axis_index, stages=problems[:-1])
+
+
+TALOS_ASTRONAUT = dict(turn=360.0, duration=10.0, dt=0.05, stages=4)
+
+
+def _quaternion_matrix(q):
+    x, y, z, w = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _log3(R):
+    angle = np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-9:
+        return w / 2
+    if np.pi - angle < 1e-6:  # near π: from the diagonal
+        axis = np.sqrt(np.maximum((np.diag(R) + 1) / 2, 0.0))
+        axis *= np.where(w >= 0, 1.0, -1.0)
+        return angle * axis / max(np.linalg.norm(axis), 1e-12)
+    return angle / (2 * np.sin(angle)) * w
+
+
+def unwrapped_rotation(robot, xs):
+    """The base's rotation, unwrapped: the sum over nodes of the world-frame rotation vector from one
+    state's base orientation to the next's (each step turns < 180°). Returns an array (nodes, 3)."""
+    total = np.zeros(3)
+    out = [total.copy()]
+    for a, b in zip(xs[:-1], xs[1:]):
+        Ra, Rb = _quaternion_matrix(np.asarray(a)[3:7]), _quaternion_matrix(np.asarray(b)[3:7])
+        total = total + _log3(Rb @ Ra.T)
+        out.append(total.copy())
+    return np.array(out)
+
+
 # ---------------------------------------------------------------------------------------- metrics
 def _momentum_evaluator(state):
     return locomo.ResidualEvaluator(locomo.ResidualCentroidalMomentum(state, np.zeros(6), 0))
@@ -203,6 +399,14 @@ def metrics(maneuver, solver, extras=None):
         out["feet_crossed_box"] = bool(all(p[0] - half > box.x_max for p in b.foot_positions(xs[-1]).values()))
     if maneuver.flight_nodes:
         out.update(flight_momentum(maneuver, xs, us))
+    if maneuver.yaw_target is not None:
+        rotation = unwrapped_rotation(b.robot, xs)
+        out["final_rotation_deg"] = np.degrees(rotation[-1]).tolist()
+        target = np.zeros(3)
+        target[maneuver.rotation_axis] = maneuver.yaw_target
+        out["rotation_error_deg"] = float(np.degrees(np.linalg.norm(rotation[-1] - target)))
+        nq = b.robot.nq
+        out["final_velocity_norm"] = float(np.linalg.norm(xs[-1][nq + 3:]))
     return out
 
 
@@ -273,5 +477,16 @@ def _register_jump(name, robot_name, params):
                    f"box (issue 19)")(build)
 
 
+def _astronaut_scenario(dt=None, knots=None):
+    p = dict(TALOS_ASTRONAUT)
+    if dt is not None:
+        p["dt"] = dt
+    if knots is not None:
+        p["duration"] = knots * p["dt"]
+    return astronaut("talos", name="talos_astronaut", **p).scenario()
+
+
+scenario("talos_astronaut", "Talos in free fall turns its base 360° about the vertical with its limbs alone "
+                            "(continuation: 4 stages; --knots: nodes)")(_astronaut_scenario)
 _register_jump("anymal_jump_obstacle", "anymal", ANYMAL_JUMP_OBSTACLE)
 _register_jump("talos_legs_jump_obstacle", "talos_legs", TALOS_LEGS_JUMP_OBSTACLE)
