@@ -122,3 +122,38 @@ def test_astronaut_bad_parameters(argument, value):
 
 def test_astronaut_scenario_registered():
     assert "talos_astronaut" in scenarios.names()
+
+
+def test_stride_100_arms_locked_converges_on_its_footsteps():
+    """The 1-m step with the arms locked (0.3 s); the arms-free comparison runs in bench/maneuvers.py."""
+    maneuver = M.stride(1.0, "locked", **M.TALOS_STRIDE)
+    assert maneuver.builder.robot.nv == 38 - 16  # 2 × (7 arm joints + gripper) locked
+    solver, log = M.solve_maneuver(maneuver)
+    m = M.metrics(maneuver, solver)
+    assert solver.status == "converged" and m["iterations"] < 60
+    assert m["footstep_error"] < 0.01
+    assert m["peak_torque_over_limit"] < 1.02
+    assert 150.0 < M.knee_torques(maneuver, solver) <= 300.0  # below the knees' 300 N m
+    assert 1.2 * 9.81 * maneuver.builder.robot.mass < m["peak_normal_force"] < 2000.0
+
+
+def test_stride_frees_the_upper_body_velocities():
+    free = M.stride(0.8, "free", upper_velocity_weight=0.5)
+    w = free.builder.state_weights()
+    nv = free.builder.robot.nv
+    assert nv == 38 and np.all(w[nv + 18:] == 0.5) and np.all(w[nv: nv + 18] == 10.0)
+
+
+@pytest.mark.parametrize("argument, value", [
+    ("step_length", 0.0), ("step_length", 2.0), ("arms", "tied"), ("step_knots", 0), ("dt", -0.03),
+    ("upper_velocity_weight", float("nan"))])
+def test_stride_bad_parameters(argument, value):
+    params = dict(step_length=0.8, **{argument: value}) if argument != "step_length" else {argument: value}
+    with pytest.raises(ValueError, match=argument):
+        M.stride(**params)
+
+
+def test_stride_scenarios_registered():
+    for length in (80, 90, 100):
+        assert f"talos_stride_{length}" in scenarios.names()
+        assert f"talos_stride_{length}_arms_locked" in scenarios.names()

@@ -188,6 +188,74 @@ TALOS_LEGS_JUMP_OBSTACLE = dict(box_height=0.05, box_depth=0.1, box_gap=0.08, ju
                                 dt=0.03, ground_knots=10, flying_knots=6, torque_weight=1e3)
 
 
+# ---------------------------------------------------------------------------------------- long strides
+TALOS_ARM_JOINTS_PREFIXES = ("arm_", "gripper_")
+
+
+class _StrideGait(gaits.BipedGait):
+    """Talos' walking gait with the upper body's velocities (torso, arms, head) regularized with
+    `upper_velocity_weight` instead of 10, so that the solver may swing them."""
+
+    def __init__(self, robot, upper_velocity_weight):
+        self.upper_velocity_weight = upper_velocity_weight
+        super().__init__(robot, feet=["right_sole_link", "left_sole_link"])
+
+    def state_weights(self):
+        w = super().state_weights()
+        nv = self.robot.nv
+        first_upper = self.robot.joint_names.index("torso_1_joint") - 1 + 6  # its index in v
+        w[nv + first_upper:] = self.upper_velocity_weight
+        return w
+
+
+def stride(step_length, arms="free", step_height=0.1, dt=0.03, step_knots=25, support_knots=4,
+           upper_velocity_weight=1.0, torque_weight=1e2, name=None):
+    """Full Talos: double support, a half step of the right foot, double support, a step of the left
+    foot of `step_length` (m; 0.8 to 1.0 are the thesis' ch. 3.4 long strides), final double support.
+
+    arms='free': the whole body optimizes, the upper body's velocities lightly regularized
+    (`upper_velocity_weight`); arms='locked': the arm and gripper joints locked at the reference
+    (a reduced model: the comparison with a motion that can't use the arms' angular momentum).
+    Torques within the effort limits (barrier, `torque_weight`)."""
+    step_length = _check("step_length", step_length, 0.0, 1.5)
+    step_height = _check("step_height", step_height, 0.0, 0.5, strict_low=False)
+    dt = _check("dt", dt, 0.0, 0.2)
+    step_knots = _check_int("step_knots", step_knots)
+    support_knots = _check_int("support_knots", support_knots)
+    upper_velocity_weight = _check("upper_velocity_weight", upper_velocity_weight, 0.0, 1e6, strict_low=False)
+    torque_weight = _check("torque_weight", torque_weight, 0.0, 1e9, strict_low=False)
+    if arms not in ("free", "locked"):
+        raise ValueError(f"arms must be 'free' or 'locked', got {arms!r}")
+    robot = robots.load("talos")
+    if arms == "locked":
+        q = robot.reference_configuration("half_sitting")
+        locked = [j for j in robot.joint_names if j.startswith(TALOS_ARM_JOINTS_PREFIXES)]
+        robot = robot.reduced(locked, q, "talos")
+        builder = _StrideGait(robot, 10.0)  # the gait's own weight: nothing to swing but torso and head
+    else:
+        builder = _StrideGait(robot, upper_velocity_weight)
+    touchdowns = _record_touchdowns(builder)
+    x0 = builder.x_default
+    nodes = builder.walking(x0, step_length=step_length, step_height=step_height, dt=dt, step_knots=step_knots,
+                            support_knots=support_knots)
+    if torque_weight > 0:
+        add_torque_barrier(builder, nodes, torque_weight)
+    problem = builder.problem(x0, nodes)
+    label = name or f"talos_stride_{round(100 * step_length)}" + ("_arms_locked" if arms == "locked" else "")
+    return Maneuver(label, builder, problem, [x0] * (problem.T + 1), problem.quasi_static([x0] * problem.T),
+                    dt, 300, touchdowns)
+
+
+TALOS_STRIDE = dict(step_height=0.1, dt=0.03, step_knots=25, support_knots=4)
+
+
+def knee_torques(maneuver, solver):
+    """Peak |τ| of the knees (leg_*_4_joint), N m."""
+    names = maneuver.builder.robot.joint_names[1:]  # actuated joints, in u's order
+    knees = [names.index(j) for j in ("leg_left_4_joint", "leg_right_4_joint")]
+    return float(max(np.max(np.abs(np.asarray(u)[knees])) for u in solver.us if len(u)))
+
+
 # ---------------------------------------------------------------------------------------- astronaut
 def _rotation_z(angle):
     c, s = np.cos(angle), np.sin(angle)
@@ -384,6 +452,11 @@ def metrics(maneuver, solver, extras=None):
     out["min_friction_margin"] = float(np.min((b.mu * fz - ft)[ok]) / weight) if np.any(ok) else float("nan")
     out["min_normal_force"] = float(np.min(fz[ok])) if np.any(ok) else float("nan")
     out["peak_normal_force"] = float(np.max(fz[ok])) if np.any(ok) else float("nan")
+    targets = np.asarray(extras["footstep_targets"], dtype=float).reshape(-1, 3)
+    if len(targets):
+        errors = [np.linalg.norm(b.foot_positions(xs[k])[f] - p)
+                  for f, p, k in zip(extras["footstep_frames"], targets, extras["footstep_nodes"])]
+        out["footstep_error"] = float(max(errors))  # at the touchdown (impulse) nodes
     if maneuver.landing:
         k_land = maneuver.flight_nodes[-1] + 1  # the impulse node: its state is the touchdown state
         feet = b.foot_positions(xs[k_land])
@@ -488,5 +561,23 @@ def _astronaut_scenario(dt=None, knots=None):
 
 scenario("talos_astronaut", "Talos in free fall turns its base 360° about the vertical with its limbs alone "
                             "(continuation: 4 stages; --knots: nodes)")(_astronaut_scenario)
+def _register_stride(length_cm, arms):
+    name = f"talos_stride_{length_cm}" + ("_arms_locked" if arms == "locked" else "")
+
+    def build(dt=None, knots=None):
+        p = dict(TALOS_STRIDE)
+        if dt is not None:
+            p["dt"] = dt
+        if knots is not None:
+            p["step_knots"] = knots
+        return stride(length_cm / 100, arms, name=name, **p).scenario()
+
+    what = "the whole body (arms free)" if arms == "free" else "the arms locked at the reference"
+    scenario(name, f"Talos walks with a {length_cm} cm step, {what} (issue 19)")(build)
+
+
+for _length in (80, 90, 100):
+    _register_stride(_length, "free")
+    _register_stride(_length, "locked")
 _register_jump("anymal_jump_obstacle", "anymal", ANYMAL_JUMP_OBSTACLE)
 _register_jump("talos_legs_jump_obstacle", "talos_legs", TALOS_LEGS_JUMP_OBSTACLE)
