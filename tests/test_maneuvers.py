@@ -157,3 +157,31 @@ def test_stride_scenarios_registered():
     for length in (80, 90, 100):
         assert f"talos_stride_{length}" in scenarios.names()
         assert f"talos_stride_{length}_arms_locked" in scenarios.names()
+
+
+def test_solo12_backflip_turns_360_and_lands():
+    """Euler at dt 0.01 (1.5 s here); the scenario uses RK4 (bench/maneuvers.py)."""
+    maneuver = M.flip("solo12", **dict(M.SOLO12_BACKFLIP, integrator="euler"))
+    assert len(maneuver.stages) == 3
+    solver, log = M.solve_maneuver(maneuver)
+    m = M.metrics(maneuver, solver)
+    assert [status for status, _, _ in log] == ["converged"] * 4
+    assert abs(m["turned_deg"] + 360.0) < 3.0  # a back flip, not a 0° hop
+    assert m["rotation_error_deg"] < 1.0
+    assert m["landing_error"] < 0.01
+    assert m["flight_angular_momentum_rollout_drift"] < 1e-4
+    # Euler at this step is not accurate enough for a 15 rad/s spin: re-simulated, the flight ends
+    # tens of degrees away from the plan (RK4: < 10°, see docs/maneuvers.md)
+    assert m["flight_rollout_orientation_error_deg"] > 20.0
+
+
+@pytest.mark.parametrize("argument, value", [
+    ("turn", 0.0), ("turn", 1000.0), ("jump_length", float("nan")), ("dt", 0.0), ("flying_knots", 1),
+    ("stages", 0), ("integrator", "rk45"), ("rotation_weight", 0.0)])
+def test_flip_bad_parameters(argument, value):
+    with pytest.raises(ValueError, match=argument):
+        M.flip("solo12", **{argument: value})
+
+
+def test_flip_scenario_registered():
+    assert "solo12_backflip" in scenarios.names()

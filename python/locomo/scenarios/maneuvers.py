@@ -53,14 +53,27 @@ class Maneuver:
         """The final problem, warm-started by the continuation stages (solved here, if any)."""
         xs, us = self.init_xs, self.init_us
         for i, stage in enumerate(self.stages):
+            xs, us = _fit_warm_start(self, stage, xs, us)
             solver = locomo.SolverFDDP(stage)
             solver.solve(xs, us, self.max_iter)
             xs, us = list(solver.xs), list(solver.us)
             if verbose:
                 print(f"{self.name}: continuation stage {i + 1}/{len(self.stages) + 1}: {solver.status}, "
                       f"{solver.iter} iterations", flush=True)
+        xs, us = _fit_warm_start(self, self.problem, xs, us)
         return Scenario(self.name, self.problem, xs, us, max_iter=self.max_iter, dt=self.dt,
                         extras=lambda solver: maneuver_extras(self, solver))
+
+
+def _fit_warm_start(maneuver, problem, xs, us):
+    """A stage's solution as the warm start of a longer problem: the nodes it lacks get x0 and the
+    quasi-static torques (or zero-size controls at impulse nodes)."""
+    T = problem.T
+    if len(us) >= T:
+        return list(xs[:T + 1]), list(us[:T])
+    x0 = maneuver.init_xs[0]
+    extra_us = problem.quasi_static([x0] * T)[len(us):]
+    return list(xs) + [x0] * (T + 1 - len(xs)), list(us) + list(extra_us)
 
 
 def solve_maneuver(maneuver, max_iter=None, callbacks=()):
@@ -71,6 +84,7 @@ def solve_maneuver(maneuver, max_iter=None, callbacks=()):
     xs, us = maneuver.init_xs, maneuver.init_us
     log = []
     for problem in maneuver.stages + [maneuver.problem]:
+        xs, us = _fit_warm_start(maneuver, problem, xs, us)
         solver = locomo.SolverFDDP(problem)
         if callbacks:
             solver.set_callbacks(list(callbacks))
@@ -256,6 +270,112 @@ def knee_torques(maneuver, solver):
     return float(max(np.max(np.abs(np.asarray(u)[knees])) for u in solver.us if len(u)))
 
 
+# ---------------------------------------------------------------------------------------- flips
+class _FreeOrientation:
+    """Mixin: the gait's state regularization without the base orientation and angular velocity (the
+    gaits weigh them 500² and 10²: they would forbid any flip)."""
+
+    def state_weights(self):
+        w = super().state_weights()
+        nv = self.robot.nv
+        w[3:6] = 0.0
+        w[nv + 3: nv + 6] = 0.0
+        return w
+
+
+class _FlipQuadruped(_FreeOrientation, gaits.QuadrupedGait):
+    pass
+
+
+class _FlipBiped(_FreeOrientation, gaits.BipedGait):
+    pass
+
+
+def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flying_knots=40, landed_knots=20,
+         rotation_weight=1e4, torque_weight=1e2, stages=4, integrator="euler", name=None):
+    """Take off on all feet, turn the base `turn` degrees about the world y axis in flight (> 0: a
+    front flip, nose down first; < 0: a back flip), land on all feet `jump_length` ahead, settle.
+
+    Flight nodes track the base orientation Ry(θ_k), θ from 0 to `turn` linearly over the flight (the
+    unwrapped rotation; weight `rotation_weight`); the landing impulse pulls the feet onto their
+    targets and the base upright. Torques within the effort limits (barrier, `torque_weight`).
+    Continuation over `stages` problems: stage i < stages takes off and turns i/stages × turn over the
+    flight, which ends the problem (no landing); the last is the whole maneuver. Each warm-starts the
+    next (the nodes a stage lacks: x0 and the quasi-static torques); the first starts from x0
+    everywhere and the quasi-static torques. (Tracking the whole 360° at once from the
+    warm start cancels out: the targets beyond 180° pull the other way.)"""
+    if isinstance(turn, bool) or not isinstance(turn, (int, float, np.floating)) or not np.isfinite(turn) \
+            or not 0 < abs(turn) <= 720:
+        raise ValueError(f"turn must be a nonzero angle in degrees, |turn| ≤ 720, got {turn!r}")
+    jump_length = float(jump_length)
+    if not np.isfinite(jump_length) or abs(jump_length) > 2.0:
+        raise ValueError(f"jump_length must be finite and within ±2 m, got {jump_length!r}")
+    dt = _check("dt", dt, 0.0, 0.2)
+    ground_knots = _check_int("ground_knots", ground_knots)
+    flying_knots = _check_int("flying_knots", flying_knots, 2)
+    landed_knots = _check_int("landed_knots", landed_knots)
+    stages = _check_int("stages", stages, 1, 20)
+    if integrator not in ("euler", "rk4"):
+        raise ValueError(f"integrator must be 'euler' or 'rk4', got {integrator!r}")
+    rotation_weight = _check("rotation_weight", rotation_weight, 0.0, 1e9)
+    torque_weight = _check("torque_weight", torque_weight, 0.0, 1e9, strict_low=False)
+    robot = load_robot(robot_name)
+    biped = robot_name in robots.names() and robots.info(robot_name).kind == "biped"
+    builder = (_FlipBiped if biped else _FlipQuadruped)(robot, integrator=integrator)
+    base_frame = robot.frame_names[2]
+    x0 = builder.x_default
+    feet0 = builder.foot_positions(x0)
+    for p in feet0.values():
+        p[2] = 0.0
+    step = np.array([jump_length, 0.0, 0.0])
+    com = np.mean(list(feet0.values()), axis=0)
+    com[2] = builder.com(x0)[2]
+    landing = {f: feet0[f] + step for f in builder.feet}
+
+    def rotation_y(angle):
+        c, s_ = np.cos(angle), np.sin(angle)
+        return np.array([[c, 0.0, s_], [0.0, 1.0, 0.0], [-s_, 0.0, c]])
+
+    def nodes_for(fraction):
+        """Stage `fraction` < 1: take off and turn fraction × turn over the whole flight, the flight's
+        end as the terminal node; fraction 1: the whole maneuver with the landing."""
+        touchdowns = [[(f, landing[f]) for f in builder.feet]]  # what result_extras records of a gait
+        nodes = [builder.support_node(dt, builder.feet) for _ in range(ground_knots)]
+        flight_nodes = []
+        for k in range(flying_knots + (1 if fraction < 1 else 0)):
+            node = builder.support_node(dt, [])
+            node.differential.costs.add(
+                "baseRotation", locomo.ResidualFrameRotation(builder.state, base_frame,
+                                                             rotation_y(fraction * total * k / flying_knots),
+                                                             builder.nu),
+                rotation_weight)
+            flight_nodes.append(len(nodes))
+            nodes.append(node)
+        if fraction < 1:
+            if torque_weight > 0:
+                add_torque_barrier(builder, nodes, torque_weight)
+            return builder.problem(x0, nodes), [], flight_nodes[:-1]
+        touchdown = builder.touchdown_node(builder.feet, [gaits.FootTarget(f, landing[f]) for f in builder.feet])
+        touchdown.costs.add("baseRotation", locomo.ResidualFrameRotation(builder.state, base_frame, np.eye(3), 0),
+                            rotation_weight * 10)
+        nodes.append(touchdown)
+        nodes += [builder.support_node(dt, builder.feet, com + step) for _ in range(landed_knots)]
+        if torque_weight > 0:
+            add_torque_barrier(builder, nodes, torque_weight)
+        return builder.problem(x0, nodes), touchdowns, flight_nodes
+
+    total = np.radians(turn)
+    built = [nodes_for((i + 1) / stages) for i in range(stages)]
+    problem, touchdowns, flight_nodes = built[-1]
+    return Maneuver(name or f"{robot_name}_flip", builder, problem, [x0] * (problem.T + 1),
+                    problem.quasi_static([x0] * problem.T), dt, 300, touchdowns, None, landing, flight_nodes,
+                    total, base_frame=base_frame, rotation_axis=1, stages=[b[0] for b in built[:-1]])
+
+
+SOLO12_BACKFLIP = dict(turn=-360.0, jump_length=0.0, dt=0.01, ground_knots=20, flying_knots=40, landed_knots=20,
+                       stages=4, integrator="rk4")
+
+
 # ---------------------------------------------------------------------------------------- astronaut
 def _rotation_z(angle):
     c, s = np.cos(angle), np.sin(angle)
@@ -396,6 +516,15 @@ def _quaternion_matrix(q):
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
+def _exp3(w):
+    angle = np.linalg.norm(w)
+    if angle < 1e-12:
+        return np.eye(3)
+    k = np.asarray(w) / angle
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
 def _log3(R):
     angle = np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))
     w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
@@ -440,9 +569,14 @@ def metrics(maneuver, solver, extras=None):
     xs = [np.asarray(x) for x in solver.xs]
     us = [np.asarray(u) for u in solver.us]
     out = {"converged": solver.status == "converged", "iterations": int(solver.iter), "cost": float(solver.cost)}
+    if not all(np.all(np.isfinite(x)) for x in xs):
+        out["converged"] = False
+        out["non_finite"] = True
+        return out
     limit = np.asarray(extras["torque_limit"], dtype=float)
     peak = max((np.max(np.abs(u) / limit) for u in us if u.size == limit.size), default=0.0)
     out["peak_torque_over_limit"] = float(peak)
+    out["peak_torque"] = float(max((np.max(np.abs(u)) for u in us if u.size), default=0.0))  # N m
     force = np.asarray(extras["contact_force_world"], dtype=float)
     fz = force[..., 2]
     ft = np.linalg.norm(force[..., :2], axis=-1)
@@ -475,9 +609,17 @@ def metrics(maneuver, solver, extras=None):
     if maneuver.yaw_target is not None:
         rotation = unwrapped_rotation(b.robot, xs)
         out["final_rotation_deg"] = np.degrees(rotation[-1]).tolist()
+        turned = rotation[-1][maneuver.rotation_axis]  # unwrapped, about the target's axis
+        out["turned_deg"] = float(np.degrees(turned))
         target = np.zeros(3)
         target[maneuver.rotation_axis] = maneuver.yaw_target
-        out["rotation_error_deg"] = float(np.degrees(np.linalg.norm(rotation[-1] - target)))
+        R_target = _exp3(target)
+        R_final = _quaternion_matrix(np.asarray(xs[-1])[3:7])
+        error = np.degrees(np.linalg.norm(_log3(R_target.T @ R_final)))
+        # the right orientation, reached by the right number of turns (360° is not 0°)
+        if abs(turned - maneuver.yaw_target) > np.pi:
+            error = max(error, float(np.degrees(abs(turned - maneuver.yaw_target))))
+        out["rotation_error_deg"] = float(error)
         nq = b.robot.nq
         out["final_velocity_norm"] = float(np.linalg.norm(xs[-1][nq + 3:]))
     return out
@@ -508,6 +650,8 @@ def flight_momentum(maneuver, xs, us, substeps=50):
     b = maneuver.builder
     ev = _momentum_evaluator(b.state)
     nv = b.robot.nv
+    if not (isinstance(substeps, int) and substeps > 0):
+        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
     fine = locomo.IntegratedActionModelRK4(
         locomo.DifferentialActionModelFreeFwdDynamics(b.state, b.actuation, locomo.CostSum(b.state, b.nu)),
         maneuver.dt / substeps)
@@ -518,7 +662,7 @@ def flight_momentum(maneuver, xs, us, substeps=50):
         y[b.robot.nq: b.robot.nq + 6] = 0.0
         return ev.calc(y).r[3:].copy()
 
-    plan, rollout = 0.0, 0.0
+    plan, rollout, orientation = 0.0, 0.0, 0.0
     for seg in _flight_segments(maneuver.flight_nodes):
         states = [xs[k] for k in seg] + [xs[seg[-1] + 1]]
         L = np.array([ev.calc(x).r[3:].copy() for x in states])
@@ -533,7 +677,12 @@ def flight_momentum(maneuver, xs, us, substeps=50):
                 x = np.array(data.xnext)
             Lr.append(ev.calc(x).r[3:].copy())
         rollout = max(rollout, float(np.max(np.linalg.norm(np.array(Lr) - L[0], axis=1)) / scale))
-    return {"flight_angular_momentum_plan_drift": plan, "flight_angular_momentum_rollout_drift": rollout}
+        R_plan = _quaternion_matrix(np.asarray(states[-1])[3:7])
+        R_sim = _quaternion_matrix(x[3:7])
+        orientation = max(orientation, float(np.degrees(np.linalg.norm(_log3(R_plan.T @ R_sim)))))
+    # orientation: how far the re-simulated flight ends from the plan's (deg): the plan's discretization error
+    return {"flight_angular_momentum_plan_drift": plan, "flight_angular_momentum_rollout_drift": rollout,
+            "flight_rollout_orientation_error_deg": orientation}
 
 
 # ---------------------------------------------------------------------------------------- scenarios
@@ -576,6 +725,17 @@ def _register_stride(length_cm, arms):
     scenario(name, f"Talos walks with a {length_cm} cm step, {what} (issue 19)")(build)
 
 
+def _backflip_scenario(dt=None, knots=None):
+    p = dict(SOLO12_BACKFLIP)
+    if dt is not None:
+        p["dt"] = dt
+    if knots is not None:
+        p["flying_knots"] = knots
+    return flip("solo12", name="solo12_backflip", **p).scenario()
+
+
+scenario("solo12_backflip", "Solo12 back flip: 360° pitch in flight, lands on its four feet (RK4; continuation: "
+                            "4 stages; --knots: flying knots)")(_backflip_scenario)
 for _length in (80, 90, 100):
     _register_stride(_length, "free")
     _register_stride(_length, "locked")
