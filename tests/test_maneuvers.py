@@ -185,3 +185,16 @@ def test_flip_bad_parameters(argument, value):
 
 def test_flip_scenario_registered():
     assert "solo12_backflip" in scenarios.names()
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_turn_about_axis_counts_whole_turns(axis):
+    xs = []
+    for k in range(73):
+        a = np.radians(-5.0 * k)  # −360° in 72 steps
+        x = np.zeros(7)
+        x[3 + axis] = np.sin(a / 2)
+        x[6] = np.cos(a / 2)
+        xs.append(x)
+    assert np.degrees(M.turn_about_axis(xs, axis)) == pytest.approx(-360.0, abs=1e-9)
+    assert np.degrees(M.turn_about_axis(xs[:37], axis)) == pytest.approx(-180.0, abs=1e-6)

@@ -275,11 +275,14 @@ class _FreeOrientation:
     """Mixin: the gait's state regularization without the base orientation and angular velocity (the
     gaits weigh them 500² and 10²: they would forbid any flip)."""
 
+    free_orientation = True  # False: the gait's weights (the landed nodes: back upright)
+
     def state_weights(self):
         w = super().state_weights()
-        nv = self.robot.nv
-        w[3:6] = 0.0
-        w[nv + 3: nv + 6] = 0.0
+        if self.free_orientation:
+            nv = self.robot.nv
+            w[3:6] = 0.0
+            w[nv + 3: nv + 6] = 0.0
         return w
 
 
@@ -298,7 +301,8 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
 
     Flight nodes track the base orientation Ry(θ_k), θ from 0 to `turn` linearly over the flight (the
     unwrapped rotation; weight `rotation_weight`); the landing impulse pulls the feet onto their
-    targets and the base upright. Torques within the effort limits (barrier, `torque_weight`).
+    targets and the base upright; the landed nodes regularize the base orientation as the gaits do
+    (the earlier nodes don't: the gaits' 500² would forbid the flip). Torques within the effort limits (barrier, `torque_weight`).
     Continuation over `stages` problems: stage i < stages takes off and turns i/stages × turn over the
     flight, which ends the problem (no landing); the last is the whole maneuver. Each warm-starts the
     next (the nodes a stage lacks: x0 and the quasi-static torques); the first starts from x0
@@ -359,7 +363,9 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
         touchdown.costs.add("baseRotation", locomo.ResidualFrameRotation(builder.state, base_frame, np.eye(3), 0),
                             rotation_weight * 10)
         nodes.append(touchdown)
+        builder.free_orientation = False
         nodes += [builder.support_node(dt, builder.feet, com + step) for _ in range(landed_knots)]
+        builder.free_orientation = True
         if torque_weight > 0:
             add_torque_barrier(builder, nodes, torque_weight)
         return builder.problem(x0, nodes), touchdowns, flight_nodes
@@ -372,6 +378,8 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
                     total, base_frame=base_frame, rotation_axis=1, stages=[b[0] for b in built[:-1]])
 
 
+TALOS_LEGS_FRONT_FLIP = dict(turn=360.0, jump_length=0.0, dt=0.02, ground_knots=25, flying_knots=30,
+                             landed_knots=20, stages=4, integrator="rk4")
 SOLO12_BACKFLIP = dict(turn=-360.0, jump_length=0.0, dt=0.01, ground_knots=20, flying_knots=40, landed_knots=20,
                        stages=4, integrator="rk4")
 
@@ -507,6 +515,7 @@ def astronaut(robot_name="talos", turn=360.0, duration=10.0, dt=0.05, stages=4, 
 
 
 TALOS_ASTRONAUT = dict(turn=360.0, duration=10.0, dt=0.05, stages=4)
+TALOS_ASTRONAUT_WEIGHTS = dict(rotation=1e3, momentum=1e3, torque=1e2)  # astronaut()'s defaults
 
 
 def _quaternion_matrix(q):
@@ -535,6 +544,21 @@ def _log3(R):
         axis *= np.where(w >= 0, 1.0, -1.0)
         return angle * axis / max(np.linalg.norm(axis), 1e-12)
     return angle / (2 * np.sin(angle)) * w
+
+
+def turn_about_axis(xs, axis):
+    """The base's turn about the world `axis` (0, 1, 2), unwrapped over the nodes (radians): the angle
+    swept by a body axis perpendicular to it (body x for a turn about z, body z for x or y), projected
+    on the plane perpendicular to `axis`. Unlike a sum of rotation vectors, it doesn't depend on the
+    twists about other axes on the way."""
+    body = 0 if axis == 2 else 2
+    u, w = [(1, 2), (2, 0), (0, 1)][axis]  # the plane ⊥ axis, right-handed: angle from u towards w
+    angles = []
+    for x in xs:
+        v = _quaternion_matrix(np.asarray(x)[3:7])[:, body]
+        angles.append(np.arctan2(v[w], v[u]))
+    angles = np.unwrap(np.array(angles))
+    return float(angles[-1] - angles[0])
 
 
 def unwrapped_rotation(robot, xs):
@@ -609,7 +633,7 @@ def metrics(maneuver, solver, extras=None):
     if maneuver.yaw_target is not None:
         rotation = unwrapped_rotation(b.robot, xs)
         out["final_rotation_deg"] = np.degrees(rotation[-1]).tolist()
-        turned = rotation[-1][maneuver.rotation_axis]  # unwrapped, about the target's axis
+        turned = turn_about_axis(xs, maneuver.rotation_axis)  # unwrapped, about the target's axis
         out["turned_deg"] = float(np.degrees(turned))
         target = np.zeros(3)
         target[maneuver.rotation_axis] = maneuver.yaw_target
@@ -736,6 +760,17 @@ def _backflip_scenario(dt=None, knots=None):
 
 scenario("solo12_backflip", "Solo12 back flip: 360° pitch in flight, lands on its four feet (RK4; continuation: "
                             "4 stages; --knots: flying knots)")(_backflip_scenario)
+def _front_flip_scenario(dt=None, knots=None):
+    p = dict(TALOS_LEGS_FRONT_FLIP)
+    if dt is not None:
+        p["dt"] = dt
+    if knots is not None:
+        p["flying_knots"] = knots
+    return flip("talos_legs", name="biped_front_flip", **p).scenario()
+
+
+scenario("biped_front_flip", "Talos legs front flip: 360° pitch in flight, lands on both feet (RK4; "
+                             "continuation: 4 stages; --knots: flying knots)")(_front_flip_scenario)
 for _length in (80, 90, 100):
     _register_stride(_length, "free")
     _register_stride(_length, "locked")

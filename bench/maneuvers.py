@@ -1,0 +1,215 @@
+"""The dynamic maneuvers of issue 19 at full size: solve time, iterations and the checks, one table.
+
+Every maneuver starts from the trivial warm start (x0 everywhere; quasi-static torques with contacts,
+zero torques in free fall) and is solved by FDDP, through its continuation stages if it has any
+(iterations and times summed over the stages). Columns: converged, iterations, time, peak torque (N m)
+and / effort limit, minimum friction margin (μ f_z − ‖f_t‖) / m g, landing or footstep error, box
+clearance, unwrapped turn and orientation error, angular momentum drift in flight (the plan, and the
+plan's torques re-simulated by RK4 at dt / 50), and how far that re-simulated flight ends from the plan.
+Strides: peak normal force and knee torque, arms free vs locked.
+The astronaut is also built in Crocoddyl: same cost at the same trajectory, time per iteration.
+
+Usage: python bench/maneuvers.py [--only name,name] [--no-crocoddyl] [--out FILE.json]
+"""
+import argparse
+import datetime
+import json
+import os
+import sys
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(__file__))
+from common import machine  # noqa: E402
+
+import locomo  # noqa: E402
+from locomo.scenarios import maneuvers as M  # noqa: E402
+
+
+def maneuvers():
+    return {
+        "anymal_jump_obstacle": lambda: M.jump_obstacle("anymal", **M.ANYMAL_JUMP_OBSTACLE),
+        "talos_legs_jump_obstacle": lambda: M.jump_obstacle("talos_legs", **M.TALOS_LEGS_JUMP_OBSTACLE),
+        "talos_astronaut": lambda: M.astronaut("talos", **M.TALOS_ASTRONAUT),
+        **{f"talos_stride_{cm}{suffix}": (lambda cm=cm, arms=arms: M.stride(cm / 100, arms, **M.TALOS_STRIDE))
+           for cm in (80, 90, 100) for arms, suffix in (("free", ""), ("locked", "_arms_locked"))},
+        "solo12_backflip": lambda: M.flip("solo12", **M.SOLO12_BACKFLIP),
+        "biped_front_flip": lambda: M.flip("talos_legs", **M.TALOS_LEGS_FRONT_FLIP),
+    }
+
+
+def run(name, build):
+    maneuver = build()
+    t0 = time.perf_counter()
+    solver, log = M.solve_maneuver(maneuver)
+    wall = time.perf_counter() - t0
+    row = {"name": name, "nodes": maneuver.problem.T, "stages": [list(s) for s in log],
+           "iterations_total": sum(s[1] for s in log), "time_s": wall}
+    row.update(M.metrics(maneuver, solver))
+    if name.startswith("talos_stride"):
+        row["peak_knee_torque"] = M.knee_torques(maneuver, solver)
+    return row, maneuver, solver
+
+
+def fmt(v, spec=".3g"):
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    return format(v, spec)
+
+
+def table(rows):
+    head = ("| maneuver | nodes | converged | iterations | time (s) | peak τ (N m) | τ / limit | friction margin "
+            "| landing err (mm) | clearance (cm) | turned (°) | orient. err (°) | L drift plan | L drift RK4 "
+            "| re-sim orient. (°) |")
+    lines = [head, "|" + "---|" * 15]
+    for r in rows:
+        landing = r.get("landing_error", r.get("footstep_error"))
+        lines.append("| " + " | ".join([
+            r["name"], str(r["nodes"]), fmt(r["converged"] and all(s[0] == "converged" for s in r["stages"][-1:])),
+            str(r["iterations_total"]) + (f" ({len(r['stages'])} stages)" if len(r["stages"]) > 1 else ""),
+            fmt(r["time_s"]), fmt(r.get("peak_torque")), fmt(r.get("peak_torque_over_limit")),
+            fmt(r.get("min_friction_margin")), fmt(None if landing is None else 1e3 * landing),
+            fmt(None if "box_clearance" not in r else 100 * r["box_clearance"]), fmt(r.get("turned_deg"), ".1f"),
+            fmt(r.get("rotation_error_deg")), fmt(r.get("flight_angular_momentum_plan_drift")),
+            fmt(r.get("flight_angular_momentum_rollout_drift")), fmt(r.get("flight_rollout_orientation_error_deg"))]) +
+            " |")
+    strides = {r["name"]: r for r in rows if r["name"].startswith("talos_stride")}
+    if strides:
+        lines += ["", "| step | peak normal force, arms free (N) | arms locked (N) | peak knee torque, free (N m) "
+                      "| locked (N m) |", "|---|---|---|---|---|"]
+        for cm in (80, 90, 100):
+            free, locked = strides.get(f"talos_stride_{cm}"), strides.get(f"talos_stride_{cm}_arms_locked")
+            if free and locked:
+                lines.append(f"| {cm} cm | {free['peak_normal_force']:.0f} | {locked['peak_normal_force']:.0f} | "
+                             f"{free['peak_knee_torque']:.0f} | {locked['peak_knee_torque']:.0f} |")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------ Crocoddyl's astronaut
+def crocoddyl_astronaut(maneuver):
+    """The astronaut's final problem built term by term in Crocoddyl (same robot files and rotor
+    parameters through example-robot-data, same weights, bounds, references)."""
+    import crocoddyl
+    import example_robot_data
+
+    rmodel = example_robot_data.load("talos").model
+    state = crocoddyl.StateMultibody(rmodel)
+    actuation = crocoddyl.ActuationModelFloatingBase(state)
+    nu = actuation.nu
+    ours = maneuver.problem
+    lb, ub = locomo.state_limit_bounds(maneuver.builder.state)
+    limit = np.asarray(maneuver.builder.robot.effort_limit)[6:]
+    frame = rmodel.getFrameId(maneuver.base_frame)
+
+    # the references of each node, from the same formulas as maneuvers.astronaut
+    knots, dt = ours.T, maneuver.dt
+    T = knots * dt
+    total = maneuver.yaw_target
+    angle = lambda t: total * (t / T - np.sin(2 * np.pi * t / T) / (2 * np.pi))
+    rate = lambda t: total / T * (1 - np.cos(2 * np.pi * t / T))
+    x0 = maneuver.init_xs[0]
+    nq, nv = rmodel.nq, rmodel.nv
+    weights = np.array([0.0] * 6 + [1.0] * (nv - 6) + [0.0] * 3 + [1.0] * 3 + [1.0] * (nv - 6))
+    big = 1e10  # Crocoddyl's bounds take no infinities
+    lb_c, ub_c = np.where(np.isfinite(lb), lb, -big), np.where(np.isfinite(ub), ub, big)
+
+    def model(a, r, terminal):
+        costs = crocoddyl.CostModelSum(state, nu)
+        costs.addCost("baseRotation", crocoddyl.CostModelResidual(
+            state, crocoddyl.ResidualModelFrameRotation(state, frame, M._rotation_z(a), nu)),
+            M.TALOS_ASTRONAUT_WEIGHTS["rotation"] * (1e3 if terminal else 1.0))
+        ref = x0.copy()
+        ref[nq + 5] = r
+        costs.addCost("stateReg", crocoddyl.CostModelResidual(
+            state, crocoddyl.ActivationModelWeightedQuad(weights), crocoddyl.ResidualModelState(state, ref, nu)),
+            1e-1 * (1e4 if terminal else 1.0))
+        costs.addCost("angularMomentum", crocoddyl.CostModelResidual(
+            state, crocoddyl.ActivationModelWeightedQuad(np.array([0.0, 0, 0, 1, 1, 1])),
+            crocoddyl.ResidualModelCentroidalMomentum(state, np.zeros(6), nu)), M.TALOS_ASTRONAUT_WEIGHTS["momentum"])
+        costs.addCost("stateBounds", crocoddyl.CostModelResidual(
+            state, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lb_c, ub_c)),
+            crocoddyl.ResidualModelState(state, state.zero(), nu)), 1e3)
+        if not terminal:
+            costs.addCost("ctrlReg", crocoddyl.CostModelResidual(state, crocoddyl.ResidualModelControl(state, nu)),
+                          1e-3)
+            costs.addCost("torqueLimit", crocoddyl.CostModelResidual(
+                state, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(-limit, limit)),
+                crocoddyl.ResidualModelControl(state, nu)), M.TALOS_ASTRONAUT_WEIGHTS["torque"])
+        dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(state, actuation, costs)
+        return crocoddyl.IntegratedActionModelEuler(dam, dt)
+
+    running = [model(angle(k * dt), rate(k * dt), False) for k in range(knots)]
+    problem = crocoddyl.ShootingProblem(x0, running, model(total, 0.0, True))
+    return crocoddyl, problem
+
+
+def compare_astronaut(maneuver, solver, repeats=1):
+    """Same cost at the same trajectory; time per iteration of both FDDPs from the same warm start
+    (the last continuation stage's solution), the same number of iterations."""
+    crocoddyl, problem = crocoddyl_astronaut(maneuver)
+    xs, us = [np.asarray(x) for x in solver.xs], [np.asarray(u) for u in solver.us]
+    ours_cost = maneuver.problem.calc(xs, us)
+    theirs_cost = problem.calc(xs, us)
+    # warm start: the previous stage's solution (re-solved here)
+    warm_xs, warm_us = maneuver.init_xs, maneuver.init_us
+    for stage in maneuver.stages:
+        s = locomo.SolverFDDP(stage)
+        s.solve(warm_xs, warm_us, maneuver.max_iter)
+        warm_xs, warm_us = list(s.xs), list(s.us)
+    iters = 20
+    ours = locomo.SolverFDDP(maneuver.problem)
+    t0 = time.perf_counter()
+    ours.solve(warm_xs, warm_us, iters)
+    t_ours = (time.perf_counter() - t0) / max(ours.iter, 1)
+    theirs = crocoddyl.SolverFDDP(problem)
+    t0 = time.perf_counter()
+    theirs.solve([np.asarray(x) for x in warm_xs], [np.asarray(u) for u in warm_us], iters, False)
+    t_theirs = (time.perf_counter() - t0) / max(theirs.iter, 1)
+    return {"cost_locomo": ours_cost, "cost_crocoddyl": theirs_cost,
+            "cost_relative_difference": abs(ours_cost - theirs_cost) / abs(theirs_cost),
+            "iterations": [ours.iter, theirs.iter], "ms_per_iteration_locomo": 1e3 * t_ours,
+            "ms_per_iteration_crocoddyl": 1e3 * t_theirs, "ratio": t_ours / t_theirs,
+            "final_cost_after_iterations": [ours.cost, theirs.cost]}
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--only", default="")
+    p.add_argument("--no-crocoddyl", action="store_true")
+    p.add_argument("--out", default="")
+    args = p.parse_args()
+    todo = maneuvers()
+    if args.only:
+        unknown = [n for n in args.only.split(",") if n not in todo]
+        if unknown:
+            sys.exit(f"unknown maneuvers: {', '.join(unknown)} (known: {', '.join(todo)})")
+        todo = {n: todo[n] for n in args.only.split(",")}
+    print(f"# maneuvers, {datetime.date.today()}, {machine()}\n", flush=True)
+    rows, comparison = [], None
+    for name, build in todo.items():
+        row, maneuver, solver = run(name, build)
+        rows.append(row)
+        print(f"{name}: {row['stages']} {row['time_s']:.1f} s", flush=True)
+        if name == "talos_astronaut" and not args.no_crocoddyl:
+            comparison = compare_astronaut(maneuver, solver)
+    print()
+    print(table(rows))
+    if comparison:
+        c = comparison
+        print(f"\nastronaut vs Crocoddyl: cost at the same trajectory {c['cost_locomo']:.10g} vs "
+              f"{c['cost_crocoddyl']:.10g} (relative difference {c['cost_relative_difference']:.1e}); "
+              f"FDDP from the last stage's warm start, {c['iterations']} iterations: "
+              f"{c['ms_per_iteration_locomo']:.1f} vs {c['ms_per_iteration_crocoddyl']:.1f} ms/iteration "
+              f"(ratio {c['ratio']:.2f})")
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump({"rows": rows, "crocoddyl_astronaut": comparison}, f, indent=1, default=float)
+
+
+if __name__ == "__main__":
+    main()
