@@ -29,14 +29,35 @@ void check_dx(const State& s, const VecRef& dx, const char* name = "dx") { check
 
 template <class Model, class Data>
 void check_data(const Model& m, const Data& d) {
-  if (d.Lx.size() != m.state()->ndx() || d.Lu.size() != m.nu())
-    throw std::invalid_argument("data was not created by this model (use model.createData())");
+  if (!m.owns(d)) throw std::invalid_argument("data was not created by this model (use model.createData())");
 }
+
+/// Activation data are generic: any of the same size will do.
+void check_activation_data(const Activation& a, const ActivationData& d) {
+  if (d.Ar.size() != a.nr() || d.Arr.rows() != a.nr() || d.Arr.cols() != a.nr())
+    throw std::invalid_argument("data has size " + std::to_string(d.Ar.size()) + ", this activation " +
+                                std::to_string(a.nr()) + ": use activation.createData()");
+}
+
+/// Ctrl-C during a solve: the solver asks between iterations and trials; the pending KeyboardInterrupt
+/// is raised once the solve has returned (xs, us at the last accepted iterate).
+struct InterruptCheck {
+  bool raised = false;
+  bool operator()() {
+    nb::gil_scoped_acquire gil;
+    if (PyErr_CheckSignals() == 0) return false;
+    raised = true;
+    return true;
+  }
+};
 
 
 }  // namespace
 
 void bind_core(nb::module_& m) {
+  m.def("seed_random", [](unsigned seed) { std::srand(seed); }, "seed"_a,
+        "Seeds the generator behind state.rand() without a seed (and Eigen's Random); the tests seed it per test");
+
   // ------------------------------------------------------------ states
   nb::class_<State>(m, "State")
       .def_prop_ro("nx", &State::nx)
@@ -46,7 +67,11 @@ void bind_core(nb::module_& m) {
       .def_prop_ro("dense_jacobian_block", &State::dense_jacobian_block,
                    "k such that Jdiff(x0, x1, 'second') and Jintegrate are blockdiag(D (k × k), ±I)")
       .def("zero", &State::zero)
-      .def("rand", &State::rand)
+      .def("rand", [](const State& s, std::optional<std::uint64_t> seed) { return seed ? s.rand(*seed) : s.rand(); },
+           "seed"_a = nb::none(), "A random state; with a seed, the same one every time (tests use seeds)")
+      .def("compatible_with", &State::compatible_with, "other"_a,
+           "parts built on `other` can be combined with this state (same kind, same robot)")
+      .def("__repr__", &State::describe)
       .def("integrate", [](const State& s, const VecRef& x, const VecRef& dx) {
         check_x(s, x);
         check_dx(s, dx);
@@ -87,10 +112,12 @@ void bind_core(nb::module_& m) {
       .def_prop_ro("nonnegative", &Activation::nonnegative, "a(r) ≥ 0 for every r")
       .def("createData", &Activation::createData)
       .def("calc", [](const Activation& a, ActivationData& d, const VecRef& r) {
+        check_activation_data(a, d);
         check_size("r", r.size(), a.nr());
         a.calc(d, r);
       }, "data"_a, "r"_a)
       .def("calcDiff", [](const Activation& a, ActivationData& d, const VecRef& r) {
+        check_activation_data(a, d);
         check_size("r", r.size(), a.nr());
         a.calcDiff(d, r);
       }, "data"_a, "r"_a);
@@ -123,13 +150,15 @@ void bind_core(nb::module_& m) {
            "Data for a residual that reads no shared data (multibody residuals are evaluated through their model)");
   nb::class_<ResidualState, Residual>(m, "ResidualState")
       .def(nb::init<std::shared_ptr<State>, const VecRef&, int>(), "state"_a, "reference"_a, "nu"_a)
-      .def_prop_ro("reference", &ResidualState::reference);
+      .def_prop_rw("reference", &ResidualState::reference, &ResidualState::set_reference);
   nb::class_<ResidualControl, Residual>(m, "ResidualControl")
       .def(nb::init<std::shared_ptr<State>, const VecRef&>(), "state"_a, "reference"_a)
-      .def_prop_ro("reference", &ResidualControl::reference);
+      .def_prop_rw("reference", &ResidualControl::reference, &ResidualControl::set_reference);
   m.def("residual_calc", [](const Residual& r, ResidualData& d, const VecRef& x, const VecRef& u, bool diff) {
-    check_x(*r.state(), x);
-    check_size("u", u.size(), r.nu());
+    if (!r.owns(d)) throw std::invalid_argument("data was not created by this residual (use residual.createData())");
+    if (d.shared) throw std::invalid_argument("this residual reads its model's data: evaluate it through its model or a ResidualEvaluator");
+    r.state()->check_state("x", x);
+    check_vector("u", u, r.nu());
     if (diff) r.calcDiff(d, x, u); else r.calc(d, x, u);
   }, "residual"_a, "data"_a, "x"_a, "u"_a, "diff"_a = false);
 
@@ -183,9 +212,9 @@ void bind_core(nb::module_& m) {
       .def("createData", &ActionModel::createData)
       .def("calc", [](const ActionModel& a, ActionData& d, const VecRef& x, std::optional<VectorXd> u) {
         check_data(a, d);
-        check_x(*a.state(), x);
+        a.state()->check_state("x", x);
         if (u) {
-          check_size("u", u->size(), a.nu());
+          check_vector("u", *u, a.nu());
           a.calc(d, x, *u);
         } else {
           a.calc(d, x);
@@ -193,9 +222,9 @@ void bind_core(nb::module_& m) {
       }, "data"_a, "x"_a, "u"_a = nb::none(), "Running node with u, terminal node without.")
       .def("calcDiff", [](const ActionModel& a, ActionData& d, const VecRef& x, std::optional<VectorXd> u) {
         check_data(a, d);
-        check_x(*a.state(), x);
+        a.state()->check_state("x", x);
         if (u) {
-          check_size("u", u->size(), a.nu());
+          check_vector("u", *u, a.nu());
           a.calcDiff(d, x, *u);
         } else {
           a.calcDiff(d, x);
@@ -243,9 +272,9 @@ void bind_core(nb::module_& m) {
       .def("calc", [](const DifferentialActionModel& a, DifferentialActionData& d, const VecRef& x,
                       std::optional<VectorXd> u) {
         check_data(a, d);
-        check_x(*a.state(), x);
+        a.state()->check_state("x", x);
         if (u) {
-          check_size("u", u->size(), a.nu());
+          check_vector("u", *u, a.nu());
           a.calc(d, x, *u);
         } else {
           a.calc(d, x);
@@ -254,9 +283,9 @@ void bind_core(nb::module_& m) {
       .def("calcDiff", [](const DifferentialActionModel& a, DifferentialActionData& d, const VecRef& x,
                           std::optional<VectorXd> u) {
         check_data(a, d);
-        check_x(*a.state(), x);
+        a.state()->check_state("x", x);
         if (u) {
-          check_size("u", u->size(), a.nu());
+          check_vector("u", *u, a.nu());
           a.calcDiff(d, x, *u);
         } else {
           a.calcDiff(d, x);
@@ -288,15 +317,30 @@ void bind_core(nb::module_& m) {
            "running_models"_a, "terminal_model"_a)
       .def("calc", [](ShootingProblem& p, const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) {
         p.check_trajectory(xs, us);
+        ShootingProblem::Lock lock(p, "evaluate the problem");
         return p.calc(xs, us);
       }, "xs"_a, "us"_a)
       .def("calcDiff", [](ShootingProblem& p, const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) {
         p.check_trajectory(xs, us);
+        ShootingProblem::Lock lock(p, "evaluate the problem");
         p.calc(xs, us);
         p.calcDiff(xs, us);
       }, "xs"_a, "us"_a)
-      .def("rollout", nb::overload_cast<const std::vector<VectorXd>&>(&ShootingProblem::rollout), "us"_a)
-      .def("quasi_static", &ShootingProblem::quasiStatic, "xs"_a, "Controls holding each of xs[0..T-1] still")
+      .def("rollout", [](ShootingProblem& p, const std::vector<VectorXd>& us) {
+        ShootingProblem::Lock lock(p, "roll out the problem");
+        return p.rollout(us);
+      }, "us"_a)
+      .def("quasi_static", [](ShootingProblem& p, const std::vector<VectorXd>& xs) {
+        ShootingProblem::Lock lock(p, "evaluate the problem");
+        return p.quasiStatic(xs);
+      }, "xs"_a, "Controls holding each of xs[0..T-1] still")
+      .def("update_model", &ShootingProblem::update_model, "t"_a, "model"_a, "data"_a = nb::none(),
+           "Replace running node t's model (and its data: the given one, which the model must have created, or a new one)")
+      .def("update_terminal_model", &ShootingProblem::update_terminal_model, "model"_a, "data"_a = nb::none())
+      .def("circular_append", &ShootingProblem::circular_append, "model"_a, "data"_a = nb::none(),
+           "Receding horizon: drop node 0, shift the others and append `model` as the last running node (node "
+           "0's data is reused when `model` created it)")
+      .def_prop_ro("revision", &ShootingProblem::revision, "incremented by every change of a node")
       .def_prop_ro("T", &ShootingProblem::T)
       .def_prop_rw("x0", &ShootingProblem::x0, &ShootingProblem::set_x0)
       .def_prop_rw("nthreads", &ShootingProblem::nthreads, &ShootingProblem::set_nthreads)
@@ -322,14 +366,50 @@ void bind_core(nb::module_& m) {
   nb::class_<Solver>(m, "Solver")
       .def("solve", [](Solver& s, const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us, int max_iter,
                        bool is_feasible, double init_reg) {
-        nb::gil_scoped_release release;
-        return s.solve(xs, us, max_iter, is_feasible, init_reg);
+        InterruptCheck check;
+        bool converged;
+        {
+          nb::gil_scoped_release release;  // other Python threads run (and solve other problems) meanwhile
+          s.interrupt_requested = std::ref(check);
+          try {
+            converged = s.solve(xs, us, max_iter, is_feasible, init_reg);
+          } catch (...) {
+            s.interrupt_requested = nullptr;
+            throw;
+          }
+          s.interrupt_requested = nullptr;
+        }
+        if (check.raised) throw nb::python_error();  // the KeyboardInterrupt PyErr_CheckSignals set
+        return converged;
       }, "init_xs"_a = std::vector<VectorXd>(), "init_us"_a = std::vector<VectorXd>(), "max_iter"_a = 100,
-         "is_feasible"_a = false, "init_reg"_a = -1.)
+         "is_feasible"_a = false, "init_reg"_a = -1.,
+         "Solve from a warm start (empty lists: us = 0 rolled out). is_feasible: xs are replaced by the rollout of "
+         "us. Ctrl-C raises KeyboardInterrupt within an iteration, the solver keeping its last accepted iterate.")
+      .def("policy", [](const Solver& s, std::size_t t, const VecRef& x) {
+        VectorXd u(t < s.us().size() ? s.us()[t].size() : 0);
+        s.policy(t, x, u);
+        return u;
+      }, "t"_a, "x"_a, "u = us[t] − K[t] (x ⊖ xs[t]): the feedback policy at node t (Crocoddyl's sign convention)")
       .def("_count_solve_allocations", [](Solver& s, const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us,
                                           int max_iter) {
         // inputs are converted before counting starts; the count covers solve() only
         return count_allocations([&] { s.solve(xs, us, max_iter); });
+      })
+      .def("_count_receding_horizon_allocations", [](Solver& s, const std::vector<std::shared_ptr<ActionModel>>& cycle,
+                                                     int steps, int max_iter) {
+        // MPC-style: append the next model of `cycle`, warm-start from the shifted solution, solve; the
+        // count covers the appends, shifts and solves (the warm-start buffers are made before)
+        const auto& p = s.problem();
+        std::vector<VectorXd> xs = s.xs(), us = s.us();
+        return count_allocations([&] {
+          for (int i = 0; i < steps; ++i) {
+            p->circular_append(cycle[std::size_t(i) % cycle.size()]);
+            for (std::size_t t = 0; t + 1 < xs.size(); ++t) xs[t] = s.xs()[t + 1];
+            for (std::size_t t = 0; t + 1 < us.size(); ++t) us[t] = s.us()[t + 1];
+            p->set_x0(xs[0]);
+            s.solve(xs, us, max_iter);
+          }
+        });
       })
       .def_prop_ro("problem", &Solver::problem)
       .def_prop_ro("xs", &Solver::xs)
@@ -364,7 +444,10 @@ void bind_core(nb::module_& m) {
       .def_rw("th_stop", &Solver::th_stop)
       .def_rw("th_gaps", &Solver::th_gaps)
       .def_rw("reg_min", &Solver::reg_min)
-      .def_rw("reg_max", &Solver::reg_max);
+      .def_rw("reg_max", &Solver::reg_max)
+      .def_rw("reg_factor", &Solver::reg_factor)
+      .def("check_settings", &Solver::check_settings, "ValueError naming the first setting out of its range "
+           "(solve checks them too)");
   nb::class_<SolverDDP, Solver>(m, "SolverDDP")
       .def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a)
       .def_prop_ro("Vx", &SolverDDP::Vx)
@@ -378,12 +461,18 @@ void bind_core(nb::module_& m) {
       .def_rw("stop_rejected_trials", &SolverDDP::stop_rejected_trials,
               "when every node's cost is ≥ 0, stop a line-search trial once its cost so far exceeds what the "
               "step may cost to be accepted (same result, fewer node evaluations)")
-      .def_rw("th_acceptstep", &SolverDDP::th_acceptstep);
+      .def_rw("th_acceptstep", &SolverDDP::th_acceptstep)
+      .def_rw("th_acceptnegstep", &SolverDDP::th_acceptnegstep)
+      .def_rw("th_stepdec", &SolverDDP::th_stepdec)
+      .def_rw("th_stepinc", &SolverDDP::th_stepinc)
+      .def_rw("th_grad", &SolverDDP::th_grad);
   nb::class_<SolverFDDP, SolverDDP>(m, "SolverFDDP").def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a);
   nb::class_<SolverBoxDDP, SolverDDP>(m, "SolverBoxDDP").def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a);
   nb::class_<SolverBoxFDDP, SolverDDP>(m, "SolverBoxFDDP").def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a);
   nb::class_<SolverKKT, Solver>(m, "SolverKKT")
       .def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a)
       .def_prop_ro("lambdas", &SolverKKT::lambdas)
+      .def_rw("alphas", &SolverKKT::alphas)
+      .def_rw("th_acceptstep", &SolverKKT::th_acceptstep)
       .def_prop_ro("kkt_residual", &SolverKKT::kkt_residual);
 }

@@ -49,8 +49,7 @@ ContactForceData find_force(const Data& d, const std::string& name) {
 /// calc / calcDiff with the argument checks of the core bindings plus finiteness (NaN/inf → ValueError).
 template <class Model, class Data>
 void check_call(const Model& model, const Data& data, const VecRef& x, const std::optional<VectorXd>& u) {
-  if (data.Lx.size() != model.state()->ndx() || data.Lu.size() != model.nu())
-    throw std::invalid_argument("data was not created by this model (use model.createData())");
+  if (!model.owns(data)) throw std::invalid_argument("data was not created by this model (use model.createData())");
   model.state()->check_state("x", x);
   if (u) check_vector("u", *u, model.nu());
 }

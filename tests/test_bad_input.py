@@ -102,7 +102,7 @@ def test_costs():
 
 def test_other_arguments():
     p = unicycle_problem()
-    with pytest.raises(ValueError, match="nthreads must be ≥ 1"):
+    with pytest.raises(ValueError, match=r"nthreads must be in \[1, 256\]"):
         p.nthreads = 0
     with pytest.raises(ValueError, match="max_iter must be ≥ 0"):
         locomo.SolverFDDP(p).solve([], [], -1)

@@ -124,6 +124,18 @@ def test_same_converged_cost_as_crocoddyl():
     ls = locomo.SolverFDDP(l_problem)
     assert ls.solve(xs, us, 100)
     assert ls.cost == pytest.approx(cs.cost, rel=1e-6)
+    # the feedback gains in Crocoddyl's convention (u = u* − K (x ⊖ x*)): the same K at the optimum
+    checked = 0
+    for t in range(0, c_problem.T, 7):
+        K_c = np.array(cs.K[t])
+        assert np.shape(ls.K[t]) == K_c.shape
+        if K_c.size == 0:
+            continue
+        checked += 1
+        np.testing.assert_allclose(ls.K[t], K_c, rtol=0, atol=1e-4 * np.abs(K_c).max())
+        np.testing.assert_allclose(ls.policy(t, xs[0]), cs.us[t] - K_c @ l_problem.running_models[t].state.diff(
+            cs.xs[t], xs[0]), rtol=0, atol=1e-4 * np.abs(K_c).max())
+    assert checked >= 5
 
 
 @pytest.mark.parametrize("argv,message", [

@@ -178,16 +178,18 @@ def test_damped_contact_dynamics_derivatives(frame):
 
 
 def test_rank_deficient_contacts_need_damping():
-    """Two 6D contacts on the same foot: Jc is rank deficient. Undamped → NaN (solved False, so solvers
-    stop on non-finite values); damped → finite forces that split the load evenly."""
+    """Two 6D contacts on the same foot: Jc is rank deficient. Undamped → refused at construction (the
+    KKT system is singular); damped → finite forces that split the load evenly."""
     robot, state, actuation = load("talos")
     x = state.zero()
     x[: state.nq] = robot.reference_configuration("half_sitting")
     u = np.zeros(actuation.nu)
-    for damping, finite in ((0.0, False), (1e-6, True)):
-        contacts = locomo.ContactSet(state, actuation.nu)
-        contacts.add("a", locomo.ContactModel6D(state, "left_sole_link"))
-        contacts.add("b", locomo.ContactModel6D(state, "left_sole_link"))
+    contacts = locomo.ContactSet(state, actuation.nu)
+    contacts.add("a", locomo.ContactModel6D(state, "left_sole_link"))
+    contacts.add("b", locomo.ContactModel6D(state, "left_sole_link"))
+    with pytest.raises(ValueError, match="'a' and 'b' are both on frame 'left_sole_link'"):
+        locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts, None, 0.0)
+    for damping, finite in ((1e-6, True),):
         model = locomo.DifferentialActionModelContactFwdDynamics(state, actuation, contacts, None, damping)
         data = model.createData()
         model.calc(data, x, u)

@@ -14,6 +14,7 @@
 #include "locomo/core/linalg.hpp"
 #include "locomo/core/memory.hpp"
 #include "locomo/core/models.hpp"
+#include "locomo/core/parallel.hpp"
 #include "locomo/core/problem.hpp"
 
 namespace locomo {
@@ -29,6 +30,24 @@ StateVector::StateVector(int nx, int nv) : State(0, 0, nx) {
 }
 VectorXd StateVector::zero() const { return VectorXd::Zero(nx_); }
 VectorXd StateVector::rand() const { return VectorXd::Random(nx_); }
+VectorXd StateVector::rand(std::uint64_t seed) const {
+  std::mt19937_64 generator(seed);
+  std::uniform_real_distribution<double> uniform(-1., 1.);
+  VectorXd x(nx_);
+  for (Eigen::Index i = 0; i < nx_; ++i) x[i] = uniform(generator);
+  return x;
+}
+bool State::compatible_with(const State& other) const {
+  return typeid(*this) == typeid(other) && nq_ == other.nq_ && nv_ == other.nv_ && ndx_ == other.ndx_;
+}
+std::string State::describe() const {
+  return std::string("state (nx ") + std::to_string(nx_) + ", ndx " + std::to_string(ndx_) + ")";
+}
+void State::check_compatible(std::string_view part, const State& other) const {
+  if (!compatible_with(other))
+    throw std::invalid_argument(std::string(part) + " is built on " + other.describe() + ", not on " + describe() +
+                                ": parts of one problem must share one state");
+}
 void StateVector::integrate(const VecRef& x, const VecRef& dx, VecOut xout) const { xout = x + dx; }
 void StateVector::diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const { dxout = x1 - x0; }
 void State::JintegrateQ(const VecRef&, const VecRef&, MatOut, Argument) const {
@@ -138,7 +157,7 @@ Residual::Residual(std::shared_ptr<State> state, int nr, int nu, bool q_dep, boo
   if (!state_) throw std::invalid_argument("residual: state is null");
   if (nu < 0) throw std::invalid_argument("residual: nu must be ≥ 0");
 }
-std::shared_ptr<ResidualData> Residual::createData(DataCollector* shared) const {
+std::shared_ptr<ResidualData> Residual::makeData(DataCollector* shared) const {
   return std::make_shared<ResidualData>(nr_, state_->ndx(), nu_, shared);
 }
 
@@ -155,8 +174,20 @@ void ResidualState::calcDiff(ResidualData& d, const VecRef& x, const VecRef&) co
     state_->Jdiff(reference_, x, d.Rx, Argument::second);
   }
 }
-std::shared_ptr<ResidualData> ResidualState::createData(DataCollector* shared) const {
-  auto d = Residual::createData(shared);
+void ResidualState::set_reference(const VecRef& reference) {
+  uses_.check_unused("set the reference of a state residual");
+  state_->check_state("reference", reference);
+  reference_ = reference;
+}
+
+void ResidualControl::set_reference(const VecRef& reference) {
+  uses_.check_unused("set the reference of a control residual");
+  check_vector("reference", reference, nu_);
+  reference_ = reference;
+}
+
+std::shared_ptr<ResidualData> ResidualState::makeData(DataCollector* shared) const {
+  auto d = Residual::makeData(shared);
   state_->Jdiff(reference_, reference_, d->Rx, Argument::second);  // the constant blocks
   return d;
 }
@@ -186,8 +217,8 @@ void ResidualControl::addDiagonalGaussNewton(const ResidualData&, double w, cons
   out.Lu += w * Ar;
   out.Luu.diagonal() += w * Arr.diagonal();
 }
-std::shared_ptr<ResidualData> ResidualControl::createData(DataCollector* shared) const {
-  auto d = Residual::createData(shared);
+std::shared_ptr<ResidualData> ResidualControl::makeData(DataCollector* shared) const {
+  auto d = Residual::makeData(shared);
   d->Ru.setIdentity();  // constant
   return d;
 }
@@ -206,12 +237,12 @@ bool CostSum::nonnegative() const {
 
 void CostSum::add(const std::string& name, std::shared_ptr<Residual> residual, double weight,
                   std::shared_ptr<Activation> activation, bool active) {
+  uses_.check_unused("add a cost");
+  if (name.empty()) throw std::invalid_argument("cost name is empty");
   if (has(name)) throw std::invalid_argument("cost '" + name + "' already exists");
   if (!residual) throw std::invalid_argument("cost '" + name + "': residual is null");
   if (!std::isfinite(weight) || weight < 0.) throw std::invalid_argument("cost '" + name + "': weight must be finite and ≥ 0");
-  if (residual->state()->ndx() != state_->ndx())
-    throw std::invalid_argument("cost '" + name + "': residual state has ndx " + std::to_string(residual->state()->ndx()) +
-                                ", expected " + std::to_string(state_->ndx()));
+  state_->check_compatible("cost '" + name + "': the residual", *residual->state());
   check_size("cost '" + name + "': residual nu", residual->nu(), nu_);
   if (!activation) activation = std::make_shared<ActivationQuadratic>(residual->nr());
   check_size("cost '" + name + "': activation nr", activation->nr(), residual->nr());
@@ -224,9 +255,20 @@ std::size_t CostSum::index(const std::string& name) const {
   for (const auto& t : terms_) known += (known.empty() ? "" : ", ") + t.name;
   throw std::invalid_argument("unknown cost '" + name + "' (known: " + known + ")");
 }
-void CostSum::remove(const std::string& name) { terms_.erase(terms_.begin() + long(index(name))); }
-void CostSum::set_active(const std::string& name, bool active) { terms_[index(name)].active = active; }
+void CostSum::collect_uses(std::vector<const UseCount*>& out) const {
+  out.push_back(&uses_);
+  for (const auto& t : terms_) out.push_back(&t.residual->uses());
+}
+void CostSum::remove(const std::string& name) {
+  uses_.check_unused("remove a cost");
+  terms_.erase(terms_.begin() + long(index(name)));
+}
+void CostSum::set_active(const std::string& name, bool active) {
+  uses_.check_unused("activate or deactivate a cost");
+  terms_[index(name)].active = active;
+}
 void CostSum::set_weight(const std::string& name, double weight) {
+  uses_.check_unused("change a cost weight");
   if (!std::isfinite(weight) || weight < 0.) throw std::invalid_argument("weight must be finite and ≥ 0");
   terms_[index(name)].weight = weight;
 }
@@ -361,7 +403,7 @@ void CostSum::calcDiff(CostSumData& d, const VecRef& x, const VecRef& u, CostDer
 
 // ---------------------------------------------------------------- ActionModel
 ActionData::ActionData(const ActionModel& m)
-    : xnext(m.state()->zero()), Fx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())),
+    : model_id(m.id()), xnext(m.state()->zero()), Fx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())),
       Fu(MatrixXd::Zero(m.state()->ndx(), m.nu())), Lx(VectorXd::Zero(m.state()->ndx())), Lu(VectorXd::Zero(m.nu())),
       Lxx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())), Lxu(MatrixXd::Zero(m.state()->ndx(), m.nu())),
       Luu(MatrixXd::Zero(m.nu(), m.nu())), g(VectorXd::Zero(m.ng())), h(VectorXd::Zero(m.nh())),
@@ -376,7 +418,18 @@ ActionModel::ActionModel(std::shared_ptr<State> state, int nu, int ng, int nh)
   u_ub_ = VectorXd::Constant(nu, std::numeric_limits<double>::infinity());
 }
 
+void ActionModel::collect_uses(std::vector<const UseCount*>& out) const { out.push_back(&uses_); }
+void DifferentialActionModel::collect_uses(std::vector<const UseCount*>& out) const {
+  out.push_back(&uses_);
+  if (costs_) costs_->collect_uses(out);
+}
+void IntegratedActionModel::collect_uses(std::vector<const UseCount*>& out) const {
+  ActionModel::collect_uses(out);
+  differential_->collect_uses(out);
+}
+
 void ActionModel::set_control_bounds(const VecRef& lb, const VecRef& ub) {
+  uses_.check_unused("set control bounds");
   check_size("u_lb", lb.size(), nu_);
   check_size("u_ub", ub.size(), nu_);
   check_bounds(lb, ub);
@@ -406,7 +459,7 @@ void ActionModel::quasiStatic(ActionData& data, VecOut u, const VecRef& x, int m
 
 // ---------------------------------------------------------------- DifferentialActionModel
 DifferentialActionData::DifferentialActionData(const DifferentialActionModel& m)
-    : xout(VectorXd::Zero(m.state()->nv())), Fx(MatrixXd::Zero(m.state()->nv(), m.state()->ndx())),
+    : model_id(m.id()), xout(VectorXd::Zero(m.state()->nv())), Fx(MatrixXd::Zero(m.state()->nv(), m.state()->ndx())),
       Fu(MatrixXd::Zero(m.state()->nv(), m.nu())), Lx(VectorXd::Zero(m.state()->ndx())), Lu(VectorXd::Zero(m.nu())),
       Lxx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())), Lxu(MatrixXd::Zero(m.state()->ndx(), m.nu())),
       Luu(MatrixXd::Zero(m.nu(), m.nu())) {}
@@ -418,7 +471,7 @@ DifferentialActionModel::DifferentialActionModel(std::shared_ptr<State> state, i
     throw std::invalid_argument("differential action model needs a second-order state (ndx = 2 nv)");
   if (nu < 0) throw std::invalid_argument("differential action model: nu must be ≥ 0");
   if (costs_) {
-    check_size("costs ndx", costs_->state()->ndx(), state_->ndx());
+    state_->check_compatible("the costs", *costs_->state());
     check_size("costs nu", costs_->nu(), nu);
   }
   u_lb_ = VectorXd::Constant(nu, -std::numeric_limits<double>::infinity());
@@ -426,6 +479,7 @@ DifferentialActionModel::DifferentialActionModel(std::shared_ptr<State> state, i
 }
 
 void DifferentialActionModel::set_control_bounds(const VecRef& lb, const VecRef& ub) {
+  uses_.check_unused("set control bounds");
   check_size("u_lb", lb.size(), nu_);
   check_size("u_ub", ub.size(), nu_);
   check_bounds(lb, ub);
@@ -697,14 +751,16 @@ ShootingProblem::ShootingProblem(const VecRef& x0, std::vector<std::shared_ptr<A
     if (!running_[i]) throw std::invalid_argument("running_models[" + std::to_string(i) + "] is null");
   running_[0]->state()->check_state("x0", x0);
   for (std::size_t i = 0; i + 1 < running_.size(); ++i)
-    if (running_[i]->state()->nx() != running_[i + 1]->state()->nx() ||
-        running_[i]->state()->ndx() != running_[i + 1]->state()->ndx())
+    if (!running_[i]->state()->compatible_with(*running_[i + 1]->state()))
       throw std::invalid_argument("running_models[" + std::to_string(i + 1) + "] has a different state than node " +
-                                  std::to_string(i));
-  if (terminal_->state()->ndx() != running_.back()->state()->ndx())
-    throw std::invalid_argument("terminal_model has a different state than the running models");
+                                  std::to_string(i) + ": " + running_[i + 1]->state()->describe() + " vs " +
+                                  running_[i]->state()->describe());
+  if (!terminal_->state()->compatible_with(*running_.back()->state()))
+    throw std::invalid_argument("terminal_model has a different state than the running models: " +
+                                terminal_->state()->describe() + " vs " + running_.back()->state()->describe());
   for (const auto& m : running_) running_data_.push_back(m->createData());
   terminal_data_ = terminal_->createData();
+  collect_uses();
   std::vector<const void*> buffers{terminal_data_.get()};
   for (const auto& d : running_data_) buffers.push_back(d.get());
   advise_huge_pages(buffers);
@@ -735,13 +791,85 @@ void advise_huge_pages(const std::vector<const void*>& node_buffers) {
 }
 
 void ShootingProblem::set_x0(const VecRef& x0) {
+  check_idle("set x0");
   running_[0]->state()->check_state("x0", x0);
   x0_ = x0;
 }
 
 void ShootingProblem::set_nthreads(int n) {
-  if (n < 1) throw std::invalid_argument("nthreads must be ≥ 1, got " + std::to_string(n));
+  check_idle("set nthreads");
+  constexpr int max_threads = 256;  // libgomp fails (or the process dies) far below absurd counts
+  if (n < 1 || n > max_threads)
+    throw std::invalid_argument("nthreads must be in [1, " + std::to_string(max_threads) + "], got " + std::to_string(n));
   nthreads_ = n;
+}
+
+ShootingProblem::Lock::Lock(const ShootingProblem& problem, const char* what) : problem_(problem) {
+  bool expected = false;
+  if (!problem_.busy_.compare_exchange_strong(expected, true, std::memory_order_acq_rel))
+    throw std::runtime_error(std::string("can't ") + what + ": the problem is being solved or evaluated (another "
+                             "thread); use one problem per solver and thread");
+  for (const UseCount* u : problem_.uses_) u->acquire();
+}
+
+ShootingProblem::Lock::~Lock() {
+  for (const UseCount* u : problem_.uses_) u->release();
+  problem_.busy_.store(false, std::memory_order_release);
+}
+
+void ShootingProblem::collect_uses() {
+  uses_.clear();
+  for (const auto& m : running_) m->collect_uses(uses_);
+  terminal_->collect_uses(uses_);
+  std::sort(uses_.begin(), uses_.end());
+  uses_.erase(std::unique(uses_.begin(), uses_.end()), uses_.end());
+}
+
+void ShootingProblem::check_idle(const char* what) const {
+  if (busy()) throw std::runtime_error(std::string("can't ") + what + " while the problem is being solved or evaluated");
+}
+
+std::shared_ptr<ActionData> ShootingProblem::checked_node(const char* what, const std::shared_ptr<ActionModel>& model,
+                                                          std::shared_ptr<ActionData> data) const {
+  if (!model) throw std::invalid_argument(std::string(what) + ": model is None");
+  const State& reference = *running_[0]->state();
+  if (!reference.compatible_with(*model->state()))
+    throw std::invalid_argument(std::string(what) + ": the model's state is " + model->state()->describe() +
+                                ", the problem's " + reference.describe());
+  if (data && !model->owns(*data))
+    throw std::invalid_argument(std::string(what) + ": data was not created by this model (use model.createData())");
+  return data ? std::move(data) : model->createData();
+}
+
+void ShootingProblem::update_model(std::size_t t, std::shared_ptr<ActionModel> model, std::shared_ptr<ActionData> data) {
+  check_idle("update a model");
+  if (t >= T()) throw std::invalid_argument("t must be < T = " + std::to_string(T()) + ", got " + std::to_string(t));
+  if (!data && model == running_[t]) return;  // same model: keep its data
+  running_data_[t] = checked_node("update_model", model, std::move(data));
+  running_[t] = std::move(model);
+  collect_uses();
+  ++revision_;
+}
+
+void ShootingProblem::update_terminal_model(std::shared_ptr<ActionModel> model, std::shared_ptr<ActionData> data) {
+  check_idle("update the terminal model");
+  if (!data && model == terminal_) return;
+  terminal_data_ = checked_node("update_terminal_model", model, std::move(data));
+  terminal_ = std::move(model);
+  collect_uses();
+  ++revision_;
+}
+
+void ShootingProblem::circular_append(std::shared_ptr<ActionModel> model, std::shared_ptr<ActionData> data) {
+  check_idle("append a node");
+  if (!data && model && model->owns(*running_data_[0])) data = running_data_[0];  // cycling models: reuse
+  data = checked_node("circular_append", model, std::move(data));
+  std::rotate(running_.begin(), running_.begin() + 1, running_.end());
+  std::rotate(running_data_.begin(), running_data_.begin() + 1, running_data_.end());
+  running_.back() = std::move(model);
+  running_data_.back() = std::move(data);
+  collect_uses();
+  ++revision_;
 }
 
 void ShootingProblem::check_trajectory(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) const {
@@ -754,13 +882,16 @@ void ShootingProblem::check_trajectory(const std::vector<VectorXd>& xs, const st
   terminal_->state()->check_state("xs[" + std::to_string(T()) + "]", xs[T()]);
 }
 
-// One thread: a plain loop (an OpenMP region allocates its team even when it runs serially).
+// One thread: a plain loop (an OpenMP region allocates its team even when it runs serially). On
+// several, an exception of a node is kept and rethrown after the region (it may not leave it).
 #define LOCOMO_FOR_NODES(n, body)                                            \
   if (nthreads_ == 1) {                                                      \
     for (long i = 0; i < (n); ++i) body;                                     \
   } else {                                                                   \
+    ThreadExceptions errors;                                                 \
     _Pragma("omp parallel for num_threads(nthreads_) schedule(static)")      \
-    for (long i = 0; i < (n); ++i) body;                                     \
+    for (long i = 0; i < (n); ++i) errors.run([&] { body; });                \
+    errors.rethrow();                                                        \
   }
 
 double ShootingProblem::calc(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) {

@@ -581,7 +581,7 @@ DifferentialActionModelFreeFwdDynamics::DifferentialActionModelFreeFwdDynamics(s
     : DifferentialActionModel(state, actuation ? actuation->nu() : 0, std::move(costs)), mstate_(std::move(state)),
       actuation_(std::move(actuation)) {
   if (!actuation_) throw std::invalid_argument("free dynamics: actuation is null");
-  check_size("actuation nv", actuation_->state()->nv(), mstate_->nv());
+  mstate_->check_compatible("free dynamics: the actuation", *actuation_->state());
 }
 
 std::shared_ptr<DifferentialActionData> DifferentialActionModelFreeFwdDynamics::createData() const {
@@ -659,12 +659,13 @@ DifferentialActionModelContactFwdDynamics::DifferentialActionModelContactFwdDyna
       actuation_(std::move(actuation)), contacts_(std::move(contacts)), damping_(damping) {
   if (!actuation_) throw std::invalid_argument("contact dynamics: actuation is null");
   if (!contacts_) throw std::invalid_argument("contact dynamics: contacts is null (use an empty ContactSet)");
-  check_size("actuation nv", actuation_->state()->nv(), mstate_->nv());
-  check_size("contact set nv", contacts_->state()->nv(), mstate_->nv());
+  mstate_->check_compatible("contact dynamics: the actuation", *actuation_->state());
+  mstate_->check_compatible("contact dynamics: the contact set", *contacts_->state());
   if (contacts_->nu() >= 0) check_size("contact set nu", contacts_->nu(), nu_);
   for (const auto& e : contacts_->entries())
     if (e.model->nu() >= 0) check_size("contact '" + e.name + "' nu", e.model->nu(), nu_);
   check_nonnegative("damping", damping);
+  contacts_->check_distinct_frames(damping);
   contacts_->freeze();
 }
 
@@ -681,7 +682,7 @@ DataCollector* DifferentialActionModelContactFwdDynamics::shared(DifferentialAct
 void DifferentialActionModelContactFwdDynamics::calcDynamics(DifferentialActionData& data, const VecRef& x,
                                                              const VecRef& u) const {
   auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
-  auto& pin = mstate_->robot()->thread_data();
+  auto& pin = mstate_->robot()->node_workspace();
   d.multibody.pinocchio = &pin;
   auto& k = d.kkt;
   const auto& model = mstate_->model();
@@ -735,7 +736,7 @@ void DifferentialActionModelContactFwdDynamics::calcDynamics(DifferentialActionD
 void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialActionData& data, const VecRef& x,
                                                                  const VecRef&) const {
   auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
-  auto& pin = mstate_->robot()->thread_data();
+  auto& pin = mstate_->robot()->node_workspace();
   d.multibody.pinocchio = &pin;
   auto& k = d.kkt;
   const auto& model = mstate_->model();
@@ -800,7 +801,7 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
 
 void DifferentialActionModelContactFwdDynamics::calcTerminal(DifferentialActionData& data, const VecRef& x) const {
   auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
-  auto& pin = mstate_->robot()->thread_data();
+  auto& pin = mstate_->robot()->node_workspace();
   d.multibody.pinocchio = &pin;
   const auto& model = mstate_->model();
   d.xout.setZero();
@@ -819,7 +820,7 @@ void DifferentialActionModelContactFwdDynamics::calcTerminal(DifferentialActionD
 void DifferentialActionModelContactFwdDynamics::calcTerminalDiff(DifferentialActionData& data,
                                                                  const VecRef& x) const {
   auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
-  auto& pin = mstate_->robot()->thread_data();
+  auto& pin = mstate_->robot()->node_workspace();
   d.multibody.pinocchio = &pin;
   const auto& model = mstate_->model();
   const auto q = x.head(mstate_->nq());
@@ -854,12 +855,13 @@ ActionModelImpulseFwdDynamics::ActionModelImpulseFwdDynamics(std::shared_ptr<Sta
       restitution_(restitution), damping_(damping), u_none_(VectorXd::Zero(0)) {
   if (!mstate_) throw std::invalid_argument("impulse dynamics: state is null");
   if (!impulses_) throw std::invalid_argument("impulse dynamics: impulses is null (use an empty ImpulseSet)");
-  check_size("impulse set nv", impulses_->state()->nv(), mstate_->nv());
+  mstate_->check_compatible("impulse dynamics: the impulse set", *impulses_->state());
   if (costs_) {
-    check_size("costs ndx", costs_->state()->ndx(), mstate_->ndx());
+    mstate_->check_compatible("impulse dynamics: the costs", *costs_->state());
     check_size("costs nu (impulse nodes have no control)", costs_->nu(), 0);
   }
   check_nonnegative("damping", damping);
+  impulses_->check_distinct_frames(damping);
   if (!std::isfinite(restitution) || restitution < 0. || restitution > 1.)
     throw std::invalid_argument("restitution must be in [0, 1], got " + std::to_string(restitution));
   model_no_gravity_ = mstate_->model();
@@ -876,7 +878,7 @@ void ActionModelImpulseFwdDynamics::quasiStatic(ActionData&, VecOut, const VecRe
 }
 
 void ActionModelImpulseFwdDynamics::calcImpulse(ActionDataImpulseFwdDynamics& d, const VecRef& x) const {
-  auto& pin = mstate_->robot()->thread_data();
+  auto& pin = mstate_->robot()->node_workspace();
   d.multibody.pinocchio = &pin;
   auto& k = d.kkt;
   const auto& model = mstate_->model();
@@ -920,7 +922,7 @@ void ActionModelImpulseFwdDynamics::calcImpulse(ActionDataImpulseFwdDynamics& d,
 }
 
 void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics& d, const VecRef& x) const {
-  auto& pin = mstate_->robot()->thread_data();
+  auto& pin = mstate_->robot()->node_workspace();
   d.multibody.pinocchio = &pin;
   auto& k = d.kkt;
   const auto& model = mstate_->model();

@@ -99,10 +99,11 @@ ResidualFramePlacement::ResidualFramePlacement(std::shared_ptr<StateMultibody> s
   set_reference(reference);
 }
 void ResidualFramePlacement::set_reference(const MatRef& reference) {
+  uses_.check_unused("set the reference of a residual");
   reference_ = check_placement("frame placement reference", reference);
   reference_inverse_ = reference_.inverse();
 }
-std::shared_ptr<ResidualData> ResidualFramePlacement::createData(DataCollector* shared) const {
+std::shared_ptr<ResidualData> ResidualFramePlacement::makeData(DataCollector* shared) const {
   return std::make_shared<FrameData>(*this, shared, multibody(shared, "ResidualFramePlacement"));
 }
 void ResidualFramePlacement::calc(ResidualData& data, const VecRef&, const VecRef&) const {
@@ -125,9 +126,10 @@ ResidualFrameTranslation::ResidualFrameTranslation(std::shared_ptr<StateMultibod
   set_reference(reference);
 }
 void ResidualFrameTranslation::set_reference(const VecRef& reference) {
+  uses_.check_unused("set the reference of a residual");
   reference_ = check_reference("frame translation reference", reference, 3);
 }
-std::shared_ptr<ResidualData> ResidualFrameTranslation::createData(DataCollector* shared) const {
+std::shared_ptr<ResidualData> ResidualFrameTranslation::makeData(DataCollector* shared) const {
   return std::make_shared<FrameData>(*this, shared, multibody(shared, "ResidualFrameTranslation"));
 }
 void ResidualFrameTranslation::calc(ResidualData& data, const VecRef&, const VecRef&) const {
@@ -147,9 +149,10 @@ ResidualFrameRotation::ResidualFrameRotation(std::shared_ptr<StateMultibody> sta
   set_reference(reference);
 }
 void ResidualFrameRotation::set_reference(const MatRef& reference) {
+  uses_.check_unused("set the reference of a residual");
   reference_ = check_rotation("frame rotation reference", reference);
 }
-std::shared_ptr<ResidualData> ResidualFrameRotation::createData(DataCollector* shared) const {
+std::shared_ptr<ResidualData> ResidualFrameRotation::makeData(DataCollector* shared) const {
   return std::make_shared<FrameData>(*this, shared, multibody(shared, "ResidualFrameRotation"));
 }
 void ResidualFrameRotation::calc(ResidualData& data, const VecRef&, const VecRef&) const {
@@ -180,10 +183,11 @@ ResidualFrameVelocity::ResidualFrameVelocity(std::shared_ptr<StateMultibody> sta
   set_reference(reference);
 }
 void ResidualFrameVelocity::set_reference(const VecRef& reference) {
+  uses_.check_unused("set the reference of a residual");
   reference_ = check_reference("frame velocity reference", reference, 6);
 }
 std::string ResidualFrameVelocity::reference_frame() const { return rf_ == pinocchio::LOCAL ? "local" : "world_aligned"; }
-std::shared_ptr<ResidualData> ResidualFrameVelocity::createData(DataCollector* shared) const {
+std::shared_ptr<ResidualData> ResidualFrameVelocity::makeData(DataCollector* shared) const {
   return std::make_shared<FrameData>(*this, shared, multibody(shared, "ResidualFrameVelocity"));
 }
 void ResidualFrameVelocity::calc(ResidualData& data, const VecRef&, const VecRef&) const {
@@ -222,6 +226,7 @@ ResidualCoMPosition::ResidualCoMPosition(std::shared_ptr<StateMultibody> state, 
   set_reference(reference);
 }
 void ResidualCoMPosition::set_reference(const VecRef& reference) {
+  uses_.check_unused("set the reference of a residual");
   reference_ = check_reference("CoM reference", reference, 3);
 }
 namespace {
@@ -231,7 +236,7 @@ struct MultibodyData : ResidualData {
   DataCollectorMultibody* mb;
 };
 }  // namespace
-std::shared_ptr<ResidualData> ResidualCoMPosition::createData(DataCollector* shared) const {
+std::shared_ptr<ResidualData> ResidualCoMPosition::makeData(DataCollector* shared) const {
   return std::make_shared<MultibodyData>(*this, shared, multibody(shared, "ResidualCoMPosition"));
 }
 void ResidualCoMPosition::calc(ResidualData& data, const VecRef&, const VecRef&) const {
@@ -264,9 +269,10 @@ ResidualCentroidalMomentum::ResidualCentroidalMomentum(std::shared_ptr<StateMult
   set_reference(reference);
 }
 void ResidualCentroidalMomentum::set_reference(const VecRef& reference) {
+  uses_.check_unused("set the reference of a residual");
   reference_ = check_reference("centroidal momentum reference", reference, 6);
 }
-std::shared_ptr<ResidualData> ResidualCentroidalMomentum::createData(DataCollector* shared) const {
+std::shared_ptr<ResidualData> ResidualCentroidalMomentum::makeData(DataCollector* shared) const {
   return std::make_shared<CentroidalData>(*this, shared, multibody(shared, "ResidualCentroidalMomentum"));
 }
 void ResidualCentroidalMomentum::calc(ResidualData& data, const VecRef&, const VecRef&) const {
@@ -406,7 +412,7 @@ ResidualContactLinear::ResidualContactLinear(std::shared_ptr<StateMultibody> sta
   check_size("contact residual offset", b.size(), A.rows());
 }
 
-std::shared_ptr<ResidualData> ResidualContactLinear::createData(DataCollector* shared) const {
+std::shared_ptr<ResidualData> ResidualContactLinear::makeData(DataCollector* shared) const {
   auto& mb = multibody(shared, "contact residual '" + contact_ + "'");
   if (!mb.contacts) throw std::invalid_argument("contact residual '" + contact_ + "': the node has no contacts");
   const ContactForceData& c = mb.contact(contact_);  // throws with the known names
@@ -498,6 +504,7 @@ ResidualContactForce::ResidualContactForce(std::shared_ptr<StateMultibody> state
                             MatrixXd::Identity(check_force_reference(reference).size(), reference.size()), reference,
                             nu, int(reference.size())) {}
 void ResidualContactForce::set_reference(const VecRef& reference) {
+  uses_.check_unused("set the reference of a residual");
   check_vector("contact force reference", reference, b_.size());
   b_ = reference;
 }

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <fstream>
+#include <random>
 #include <pinocchio/algorithm/center-of-mass.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/algorithm/model.hpp>
@@ -103,10 +104,18 @@ std::shared_ptr<Robot> Robot::fromURDF(const std::string& urdf, const std::strin
 }
 
 Robot::Robot(pinocchio::Model model, std::string name) : model_(std::move(model)), name_(std::move(name)) {
+  if (model_.nv == 0) throw std::invalid_argument("robot '" + name_ + "' has no joint left (nv = 0)");
   static std::atomic<std::uint64_t> robots_built{0};
   id_ = ++robots_built;
   floating_base_ = model_.njoints > 1 && model_.joints[1].shortname() == "JointModelFreeFlyer";
   mass_ = pinocchio::computeTotalMass(model_);
+  // what makes two models the same robot: joints, frames, masses (two loads of one URDF agree)
+  std::size_t h = std::hash<int>()(model_.nq) ^ (std::hash<int>()(model_.nv) << 1);
+  auto mix = [&h](std::size_t v) { h ^= v + 0x9e3779b97f4a7c15ULL + (h << 6) + (h >> 2); };
+  for (const auto& n : model_.names) mix(std::hash<std::string>()(n));
+  for (const auto& f : model_.frames) mix(std::hash<std::string>()(f.name));
+  for (const auto& inertia : model_.inertias) mix(std::hash<double>()(inertia.mass()));
+  fingerprint_ = h;
 }
 
 pinocchio::Data& Robot::thread_data() const {
@@ -122,6 +131,43 @@ pinocchio::Data& Robot::thread_data() const {
   if (datas.size() == kept_robots) datas.pop_back();
   datas.emplace(datas.begin(), id_, std::make_unique<pinocchio::Data>(model_));
   return *datas.front().second;
+}
+
+static bool poison_workspace() {
+  static const bool on = [] {
+    const char* env = std::getenv("LOCOMO_POISON_WORKSPACE");
+    return env && std::string(env) == "1";
+  }();
+  return on;
+}
+
+pinocchio::Data& Robot::node_workspace() const {
+  pinocchio::Data& d = thread_data();
+  if (!poison_workspace()) return d;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  auto poison_placements = [&](auto& v, std::size_t first) {
+    for (std::size_t i = first; i < v.size(); ++i) {
+      v[i].rotation().setConstant(nan);
+      v[i].translation().setConstant(nan);
+    }
+  };
+  auto poison_motions = [&](auto& v, std::size_t first) {
+    for (std::size_t i = first; i < v.size(); ++i) v[i].toVector().setConstant(nan);
+  };
+  poison_placements(d.oMf, 0);
+  poison_placements(d.oMi, 1);
+  poison_placements(d.liMi, 1);
+  poison_motions(d.v, 1);
+  poison_motions(d.a, 1);
+  poison_motions(d.ov, 1);
+  poison_motions(d.oa, 1);
+  poison_motions(d.oa_gf, 1);
+  for (auto& c : d.com) c.setConstant(nan);
+  for (auto& c : d.vcom) c.setConstant(nan);
+  for (auto& c : d.acom) c.setConstant(nan);
+  for (auto* M : {&d.J, &d.dJ, &d.dVdq, &d.dAdq, &d.dAdv}) M->setConstant(nan);
+  d.Jcom.setConstant(nan);
+  return d;
 }
 
 std::shared_ptr<Robot> Robot::reduced(const std::vector<std::string>& locked_joints, const VecRef& reference_q,
@@ -247,6 +293,41 @@ VectorXd StateMultibody::zero() const {
   VectorXd x = VectorXd::Zero(nx_);
   x.head(nq_) = pinocchio::neutral(model());
   return x;
+}
+
+VectorXd StateMultibody::rand(std::uint64_t seed) const {
+  const auto& m = model();
+  std::mt19937_64 generator(seed);
+  std::uniform_real_distribution<double> uniform(0., 1.);
+  VectorXd x(nx_);
+  for (Eigen::Index i = 0; i < nq_; ++i) {
+    double lb = m.lowerPositionLimit[i], ub = m.upperPositionLimit[i];
+    if (!std::isfinite(lb) || lb < -1e10) lb = -1.;  // unbounded coordinates (base, continuous joints)
+    if (!std::isfinite(ub) || ub > 1e10) ub = 1.;
+    x[i] = lb + (ub - lb) * uniform(generator);
+  }
+  VectorXd q = x.head(nq_);
+  pinocchio::normalize(m, q);  // unit quaternions and unit complex numbers of SO(2) joints
+  x.head(nq_) = q;
+  for (Eigen::Index i = nq_; i < nx_; ++i) x[i] = 2. * uniform(generator) - 1.;
+  return x;
+}
+
+void StateMultibody::check_state(std::string_view name, const VecRef& x) const {
+  State::check_state(name, x);
+  constexpr double tolerance = 1e-5;
+  if (!pinocchio::isNormalized(model(), x.head(nq_), tolerance))
+    throw std::invalid_argument(std::string(name) + ": its configuration is not normalized (a quaternion or SO(2) "
+                                "unit complex number of norm ≠ 1, e.g. all zeros; use pinocchio.normalize)");
+}
+
+bool StateMultibody::compatible_with(const State& other) const {
+  const auto* o = dynamic_cast<const StateMultibody*>(&other);
+  return o && o->robot_->fingerprint() == robot_->fingerprint();
+}
+
+std::string StateMultibody::describe() const {
+  return "robot '" + robot_->name() + "' (nq " + std::to_string(nq_) + ", nv " + std::to_string(nv_) + ")";
 }
 
 VectorXd StateMultibody::rand() const {

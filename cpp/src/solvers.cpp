@@ -23,6 +23,7 @@ const char* to_string(SolverStatus s) {
     case SolverStatus::line_search_failed: return "line_search_failed";
     case SolverStatus::regularization_limit: return "regularization_limit";
     case SolverStatus::non_finite: return "non_finite";
+    case SolverStatus::interrupted: return "interrupted";
   }
   return "unknown";
 }
@@ -60,25 +61,10 @@ void CallbackLogger::on_iteration(const Solver& s) {
 Solver::Solver(std::shared_ptr<ShootingProblem> problem) : problem_(std::move(problem)) {
   if (!problem_) throw std::invalid_argument("problem is null");
   status_message_.reserve(256);
-  const auto& models = problem_->running_models();
-  const std::size_t T = problem_->T();
-  xs_.resize(T + 1);
-  us_.resize(T);
-  fs_.resize(T + 1);
-  k_.resize(T);
-  K_.resize(T);
-  for (std::size_t t = 0; t < T; ++t) {
-    xs_[t] = models[t]->state()->zero();
-    us_[t] = VectorXd::Zero(models[t]->nu());
-    fs_[t] = VectorXd::Zero(models[t]->state()->ndx());
-    k_[t] = VectorXd::Zero(models[t]->nu());
-    K_[t] = MatrixXd::Zero(models[t]->nu(), models[t]->state()->ndx());
-  }
-  xs_[T] = problem_->terminal_model()->state()->zero();
-  fs_[T] = VectorXd::Zero(problem_->terminal_model()->state()->ndx());
 }
 
-void Solver::setWarmStart(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us) {
+void Solver::setWarmStart(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us,
+                          bool is_feasible) {
   const std::size_t T = problem_->T();
   if (!init_us.empty()) {
     check_size("init_us (number of controls)", long(init_us.size()), long(T));
@@ -94,14 +80,83 @@ void Solver::setWarmStart(const std::vector<VectorXd>& init_xs, const std::vecto
     check_size("init_xs (number of states)", long(init_xs.size()), long(T + 1));
     for (std::size_t t = 0; t <= T; ++t) {
       const auto& state = t < T ? problem_->running_models()[t]->state() : problem_->terminal_model()->state();
-      if (!is_valid_vector(init_xs[t], state->nx())) state->check_state("init_xs[" + std::to_string(t) + "]", init_xs[t]);
+      state->check_state("init_xs[" + std::to_string(t) + "]", init_xs[t]);
       xs_[t] = init_xs[t];
     }
     is_feasible_ = false;
-  } else {
+  }
+  if (init_xs.empty() || is_feasible) {
+    // no states, or states declared feasible: xs = rollout(us) from x0, feasible by construction (a
+    // declared-feasible xs that did not start at x0 or follow the dynamics would be reported converged)
     problem_->rollout(us_, xs_);
     is_feasible_ = true;
   }
+}
+
+bool Solver::solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, int max_iter,
+                   bool is_feasible, double init_reg) {
+  if (max_iter < 0) throw std::invalid_argument("max_iter must be ≥ 0, got " + std::to_string(max_iter));
+  if (!(init_reg < 0.) && !(std::isfinite(init_reg)))
+    throw std::invalid_argument("init_reg must be finite (or negative for reg_min), got " + std::to_string(init_reg));
+  check_settings();
+  ShootingProblem::Lock lock(*problem_, "solve");
+  fitToProblem();
+  return solveImpl(init_xs, init_us, max_iter, is_feasible, init_reg);
+}
+
+static void check_setting(bool ok, const char* name, double value, const char* range) {
+  if (!ok) throw std::invalid_argument(std::string(name) + " must be " + range + ", got " + std::to_string(value));
+}
+
+void Solver::check_settings() const {
+  check_setting(th_stop >= 0. && std::isfinite(th_stop), "th_stop", th_stop, "finite and ≥ 0");
+  check_setting(th_gaps >= 0. && std::isfinite(th_gaps), "th_gaps", th_gaps, "finite and ≥ 0");
+  check_setting(reg_min > 0. && std::isfinite(reg_min), "reg_min", reg_min, "finite and > 0");
+  check_setting(reg_max >= reg_min && std::isfinite(reg_max), "reg_max", reg_max, "finite and ≥ reg_min");
+  check_setting(reg_factor > 1. && std::isfinite(reg_factor), "reg_factor", reg_factor, "finite and > 1");
+}
+
+void Solver::set_callbacks(std::vector<std::shared_ptr<Callback>> callbacks) {
+  for (std::size_t i = 0; i < callbacks.size(); ++i)
+    if (!callbacks[i]) throw std::invalid_argument("callbacks[" + std::to_string(i) + "] is None");
+  callbacks_ = std::move(callbacks);
+}
+
+void Solver::policy(std::size_t t, const VecRef& x, VecOut u) const {
+  if (t >= problem_->T()) throw std::invalid_argument("t must be < T = " + std::to_string(problem_->T()) + ", got " + std::to_string(t));
+  const auto& state = *problem_->running_models()[t]->state();
+  state.check_state("x", x);
+  check_size("u", u.size(), us_[t].size());
+  VectorXd dx(state.ndx());
+  state.diff(xs_[t], x, dx);
+  u = us_[t];
+  u.noalias() -= K_[t] * dx;
+}
+
+bool Solver::interrupted() {
+  if (!interrupt_requested || !interrupt_requested()) return false;
+  finish(SolverStatus::interrupted, "interrupted (xs, us: the last accepted iterate)");
+  return true;
+}
+
+void Solver::fitToProblem() {
+  if (fitted_revision_ == problem_->revision()) return;
+  const auto& models = problem_->running_models();
+  const std::size_t T = problem_->T();
+  auto fit = [](auto& v, std::size_t n) { v.resize(n); };
+  fit(xs_, T + 1), fit(us_, T), fit(fs_, T + 1), fit(k_, T), fit(K_, T);
+  for (std::size_t t = 0; t <= T; ++t) {
+    const State& state = t < T ? *models[t]->state() : *problem_->terminal_model()->state();
+    if (xs_[t].size() != state.nx()) xs_[t] = state.zero();
+    fs_[t].resize(state.ndx());
+    if (t == T) break;
+    const int nu = models[t]->nu();
+    if (us_[t].size() != nu) us_[t] = VectorXd::Zero(nu);
+    if (k_[t].size() != nu) k_[t] = VectorXd::Zero(nu);
+    if (K_[t].rows() != nu || K_[t].cols() != state.ndx()) K_[t] = MatrixXd::Zero(nu, state.ndx());
+  }
+  fitWorkspace();
+  fitted_revision_ = problem_->revision();
 }
 
 void Solver::finish(SolverStatus status, const char* message) {
@@ -188,62 +243,119 @@ void BoxQP::feedback(const MatRef& B, MatOut X) {
   auto block = rhs_.topRows(nfree_);
   L.solveInPlace(block);
   L.transpose().solveInPlace(block);
-  for (int a = 0; a < nfree_; ++a) X.row(free_idx_[std::size_t(a)]) = -rhs_.row(a);
+  for (int a = 0; a < nfree_; ++a) X.row(free_idx_[std::size_t(a)]) = rhs_.row(a);
 }
 
 // ---------------------------------------------------------------- DDP / FDDP
 SolverDDP::SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions options)
     : Solver(std::move(problem)), options_(options) {
   for (int i = 0; i < 10; ++i) alphas.push_back(std::pow(0.5, i));
+  fitToProblem();
+}
+
+/// v[i] sized size_at(i) (zero-filled where the size changes; untouched, hence no allocation, where not).
+template <class SizeAt>
+static bool fit_vectors(std::vector<VectorXd>& v, std::size_t n, SizeAt size_at) {
+  bool allocated = v.size() != n;
+  v.resize(n);
+  for (std::size_t i = 0; i < n; ++i)
+    if (v[i].size() != size_at(i)) {
+      v[i] = VectorXd::Zero(size_at(i));
+      allocated = true;
+    }
+  return allocated;
+}
+
+static void fit_at_least(MatrixXd& M, int rows, int cols) {
+  if (M.rows() < rows || M.cols() < cols) M = MatrixXd::Zero(std::max<Eigen::Index>(rows, M.rows()), std::max<Eigen::Index>(cols, M.cols()));
+}
+
+void SolverDDP::fitWorkspace() {
   const std::size_t T = problem_->T();
   const auto& models = problem_->running_models();
   auto ndx_at = [&](std::size_t t) {
     return t < T ? models[t]->state()->ndx() : problem_->terminal_model()->state()->ndx();
   };
-  xs_try_ = xs_;
-  us_try_ = us_;
-  diff_ready_ = std::make_unique<std::atomic<bool>[]>(T);
-  for (std::size_t t = 0; t <= T; ++t) {
-    const int ndx = ndx_at(t);
-    Vx_.push_back(VectorXd::Zero(ndx));
-    Vxx_.push_back(MatrixXd::Zero(ndx, ndx));
-    dx_.push_back(VectorXd::Zero(ndx));
-    Vxp_.push_back(VectorXd::Zero(ndx));
+  auto nx_at = [&](std::size_t t) {
+    return t < T ? models[t]->state()->nx() : problem_->terminal_model()->state()->nx();
+  };
+  auto nu_at = [&](std::size_t t) { return models[t]->nu(); };
+  bool allocated = fit_vectors(xs_try_, T + 1, nx_at);
+  allocated |= fit_vectors(us_try_, T, nu_at);
+  allocated |= fit_vectors(Vx_, T + 1, ndx_at);
+  allocated |= fit_vectors(dx_, T + 1, ndx_at);
+  allocated |= fit_vectors(Vxp_, T + 1, ndx_at);
+  allocated |= fit_vectors(Qx_, T, ndx_at);
+  allocated |= fit_vectors(Qu_, T, nu_at);
+  allocated |= fit_vectors(du_, T, nu_at);
+  allocated |= fit_vectors(du_lb_, T, nu_at);
+  allocated |= fit_vectors(du_ub_, T, nu_at);
+  Vxx_.resize(T + 1);
+  for (std::size_t t = 0; t <= T; ++t)
+    if (Vxx_[t].rows() != ndx_at(t)) {
+      Vxx_[t] = MatrixXd::Zero(ndx_at(t), ndx_at(t));
+      allocated = true;
+    }
+  if (qp_.size() > T) qp_.erase(qp_.begin() + long(T), qp_.end());
+  for (std::size_t t = 0; t < T; ++t) {
+    if (t == qp_.size()) qp_.emplace_back(nu_at(t));
+    else if (qp_[t].n() != nu_at(t)) qp_[t] = BoxQP(nu_at(t));
   }
+  if (diff_ready_size_ != T) {
+    diff_ready_ = std::make_unique<std::atomic<bool>[]>(T);
+    diff_ready_size_ = T;
+  }
+  euler_dt_.resize(T);
   int max_ndx = ndx_at(T), max_nu = 0;
   for (std::size_t t = 0; t < T; ++t) {
-    const int ndx = ndx_at(t), nu = models[t]->nu();
-    Qx_.push_back(VectorXd::Zero(ndx));
-    Qu_.push_back(VectorXd::Zero(nu));
-    du_.push_back(VectorXd::Zero(nu));
-    du_lb_.push_back(VectorXd::Zero(nu));
-    du_ub_.push_back(VectorXd::Zero(nu));
-    qp_.emplace_back(nu);
+    const int ndx = ndx_at(t), nu = nu_at(t);
     // symplectic-Euler nodes of (q, v) states get the structured Riccati products (eulerQFunction)
-    const auto* euler = dynamic_cast<const IntegratedActionModelEuler*>(models[t].get());
     const State& state = *models[t]->state();
+    const double dt = models[t]->symplectic_euler_dt();
     const bool second_order = state.split_tangent() && ndx == 2 * state.nv() && ndx_at(t + 1) == ndx;
     const bool worth_it = state.nv() >= 6;  // tiny nodes (toys) are faster through the plain products
-    euler_dt_.push_back(euler && second_order && worth_it ? euler->dt() : 0.);
+    euler_dt_[t] = dt > 0. && second_order && worth_it ? dt : 0.;
     max_ndx = std::max({max_ndx, ndx, ndx_at(t + 1)});
     max_nu = std::max(max_nu, nu);
   }
-  riccati_.FxTVxx = MatrixXd::Zero(max_ndx, max_ndx);
-  riccati_.FuTVxx = MatrixXd::Zero(max_nu, max_ndx);
-  riccati_.Qux = MatrixXd::Zero(max_nu, max_ndx);
-  riccati_.Quu = MatrixXd::Zero(max_nu, max_nu);
-  riccati_.Linv = MatrixXd::Zero(max_nu, max_nu);
-  riccati_.QuuInv = MatrixXd::Zero(max_nu, max_nu);
+  fit_at_least(riccati_.FxTVxx, max_ndx, max_ndx);
+  fit_at_least(riccati_.FuTVxx, max_nu, max_ndx);
+  fit_at_least(riccati_.Qux, max_nu, max_ndx);
+  fit_at_least(riccati_.Quu, max_nu, max_nu);
+  fit_at_least(riccati_.Linv, max_nu, max_nu);
+  fit_at_least(riccati_.QuuInv, max_nu, max_nu);
   const int max_nv = (max_ndx + 1) / 2;
-  riccati_.VB = MatrixXd::Zero(max_ndx, max_nv);
-  riccati_.BtW = MatrixXd::Zero(max_nv, max_ndx);
-  riccati_.BtVB = MatrixXd::Zero(max_nv, max_nv);
-  riccati_.BtVBAu = MatrixXd::Zero(max_nv, max_nu);
-  riccati_.BtVxp = VectorXd::Zero(max_nv);
-  xnext_ = problem_->x0();
-  std::vector<const void*> buffers;  // per node, the first and the largest
-  for (std::size_t t = 0; t <= T; ++t) buffers.insert(buffers.end(), {xs_[t].data(), Vxx_[t].data()});
-  advise_huge_pages(buffers);
+  fit_at_least(riccati_.VB, max_ndx, max_nv);
+  fit_at_least(riccati_.BtW, max_nv, max_ndx);
+  fit_at_least(riccati_.BtVB, max_nv, max_nv);
+  fit_at_least(riccati_.BtVBAu, max_nv, max_nu);
+  if (riccati_.BtVxp.size() < max_nv) riccati_.BtVxp = VectorXd::Zero(max_nv);
+  if (xnext_.size() != problem_->x0().size()) xnext_ = problem_->x0();
+  if (allocated) {
+    std::vector<const void*> buffers;  // per node, the first and the largest
+    for (std::size_t t = 0; t <= T; ++t) buffers.insert(buffers.end(), {xs_[t].data(), Vxx_[t].data()});
+    advise_huge_pages(buffers);
+  }
+}
+
+void SolverDDP::check_settings() const {
+  Solver::check_settings();
+  if (alphas.empty()) throw std::invalid_argument("alphas must not be empty");
+  for (std::size_t i = 0; i < alphas.size(); ++i)
+    if (!(alphas[i] > 0. && alphas[i] <= 1.))
+      throw std::invalid_argument("alphas[" + std::to_string(i) + "] must be in (0, 1], got " + std::to_string(alphas[i]));
+  auto in = [](double v, double lo, double hi) { return v >= lo && v <= hi; };
+  if (!in(th_acceptstep, 0., 1.)) throw std::invalid_argument("th_acceptstep must be in [0, 1], got " + std::to_string(th_acceptstep));
+  if (!(th_acceptnegstep >= 0. && std::isfinite(th_acceptnegstep)))
+    throw std::invalid_argument("th_acceptnegstep must be finite and ≥ 0, got " + std::to_string(th_acceptnegstep));
+  if (!in(th_stepdec, 0., 1.)) throw std::invalid_argument("th_stepdec must be in [0, 1], got " + std::to_string(th_stepdec));
+  if (!in(th_stepinc, 0., 1.)) throw std::invalid_argument("th_stepinc must be in [0, 1], got " + std::to_string(th_stepinc));
+  if (!(th_grad >= 0. && std::isfinite(th_grad))) throw std::invalid_argument("th_grad must be finite and ≥ 0, got " + std::to_string(th_grad));
+}
+
+bool SolverDDP::increaseRegularization() {
+  reg_ = std::max(reg_ * reg_factor, reg_min);
+  return reg_ <= reg_max;
 }
 
 void Solver::computeGaps() {
@@ -469,11 +581,12 @@ bool SolverDDP::pipelinedBackwardPass() {
   for (long t = 0; t < T; ++t) diff_ready_[t].store(false, std::memory_order_relaxed);
   std::atomic<long> next{pending_diff_};  // the nodes are claimed from the last one down
   pending_diff_ = -1;
+  ThreadExceptions errors;  // an exception may not leave an OpenMP region: kept, rethrown after it
   const auto differentiate_next = [&]() {
     const long t = next.fetch_sub(1, std::memory_order_relaxed);
     if (t < 0) return false;
     const std::size_t i = std::size_t(t);
-    models[i]->calcDiff(*datas[i], xs_[i], us_[i]);
+    errors.run([&] { models[i]->calcDiff(*datas[i], xs_[i], us_[i]); });
     diff_ready_[i].store(true, std::memory_order_release);
     return true;
   };
@@ -490,6 +603,10 @@ bool SolverDDP::pipelinedBackwardPass() {
           // while node t is still being differentiated, differentiate a later-needed one
           while (!diff_ready_[t].load(std::memory_order_acquire))
             if (!differentiate_next()) std::this_thread::yield();
+          if (errors.failed()) {
+            ok = false;
+            break;
+          }
           ScopedTimer timer(riccati_time);
           ok = riccatiStep(t, false);
         }
@@ -498,6 +615,7 @@ bool SolverDDP::pipelinedBackwardPass() {
       }  // every node gets its derivatives, also after a failed step
     }
   }
+  errors.rethrow();
   timings_.backward += riccati_time;
   timings_.calc_diff += wall_time - riccati_time;
   return ok;
@@ -526,41 +644,43 @@ bool SolverDDP::riccatiStep(long t, bool allow_two_threads) {
     Quu.diagonal().array() += reg_;
     const auto& m = *models[std::size_t(t)];
     if (options_.box && m.has_control_bounds()) {
-      // k = argmin ½ kᵀQuu k + Quᵀk  s.t.  lb − u ≤ k ≤ ub − u  (projected Newton), K = 0 on clamped rows
+      // Δu = argmin ½ ΔuᵀQuu Δu + QuᵀΔu  s.t.  lb − u ≤ Δu ≤ ub − u  (projected Newton), k = −Δu;
+      // K = H_ff⁻¹ Qux on the free rows, 0 on the clamped ones (Crocoddyl's sign: δu = −k − K δx)
       k_[t].setZero();
       du_lb_[t] = m.u_lb() - us_[t];
       du_ub_[t] = m.u_ub() - us_[t];
       BoxQP& qp = qp_[std::size_t(t)];
       if (!qp.solve(Quu, Qu_[t], du_lb_[t], du_ub_[t], k_[t])) return false;
+      k_[t] = -k_[t];
       qp.feedback(Qux, K_[t]);
       // stop: projected gradient at the current controls (bounds that Qu pushes against drop out)
       for (int i = 0; i < nu; ++i) {
         const bool pushed = (du_lb_[t][i] >= 0. && Qu_[t][i] > 0.) || (du_ub_[t][i] <= 0. && Qu_[t][i] < 0.);
         if (!pushed) stop_ += Qu_[t][i] * Qu_[t][i];
       }
-      // general value update for any (K, k): Vx = Qx + Kᵀ Quu k + Kᵀ Qu + Quxᵀ k,
-      // Vxx = Qxx + Kᵀ (Quu K + Qux) + Quxᵀ K
+      // general value update for the step δu = −k − K δx:
+      //   Vx = Qx + Kᵀ (Quu k − Qu) − Quxᵀ k,  Vxx = Qxx + Kᵀ (Quu K − Qux) − Quxᵀ K
       du_[t].noalias() = Quu * k_[t];
-      du_[t] += Qu_[t];
+      du_[t] -= Qu_[t];
       Vx_[t].noalias() += K_[t].transpose() * du_[t];
-      Vx_[t].noalias() += Qux.transpose() * k_[t];
+      Vx_[t].noalias() -= Qux.transpose() * k_[t];
       auto QuuK_Qux = riccati_.FuTVxx.topLeftCorner(nu, ndx);  // FuᵀVxx' is no longer needed
       QuuK_Qux.noalias() = Quu * K_[t];
-      QuuK_Qux += Qux;
+      QuuK_Qux -= Qux;
       add_symmetric_product(Vxx_[t], K_[t].transpose(), QuuK_Qux);
-      add_symmetric_product(Vxx_[t], Qux.transpose(), K_[t]);
+      add_symmetric_product(Vxx_[t], Qux.transpose(), -K_[t]);
     } else {
       if (!cholesky_lower_in_place(Quu)) return false;  // in place: L in the lower triangle
-      // k = −Quu⁻¹ Qu, K = −Quu⁻¹ Qux;  Vx = Qx + Quxᵀ k, Vxx = Qxx + Quxᵀ K.
-      // Quu⁻¹ = L⁻ᵀ L⁻¹: one small inverse and plain products cost less than the triangular solves with
-      // ndx + 1 right-hand sides.
+      // k = Quu⁻¹ Qu, K = Quu⁻¹ Qux (Crocoddyl's sign: δu = −k − K δx);  Vx = Qx − Quxᵀ k,
+      // Vxx = Qxx − Quxᵀ K. Quu⁻¹ = L⁻ᵀ L⁻¹: one small inverse and plain products cost less than the
+      // triangular solves with ndx + 1 right-hand sides.
       auto QuuInv = riccati_.QuuInv.topLeftCorner(nu, nu);
       inverse_from_cholesky(Quu, riccati_.Linv.topLeftCorner(nu, nu), QuuInv);
-      k_[t].noalias() = -QuuInv * Qu_[t];
-      K_[t].noalias() = -QuuInv * Qux;
+      k_[t].noalias() = QuuInv * Qu_[t];
+      K_[t].noalias() = QuuInv * Qux;
       stop_ += Qu_[t].squaredNorm();
-      Vx_[t].noalias() += Qux.transpose() * k_[t];
-      add_symmetric_product(Vxx_[t], Qux.transpose(), K_[t]);
+      Vx_[t].noalias() -= Qux.transpose() * k_[t];
+      add_symmetric_product(Vxx_[t], Qux.transpose(), -K_[t]);
     }
   }
   mirror_lower(Vxx_[t]);
@@ -570,7 +690,7 @@ bool SolverDDP::riccatiStep(long t, bool allow_two_threads) {
 
 void SolverDDP::expectedImprovement() {
   ScopedTimer timer(timings_.backward);
-  // Linear rollout of the full step: δx₀ = f̄₀, δuᵢ = kᵢ + Kᵢ δxᵢ, δxᵢ₊₁ = Fx δxᵢ + Fu δuᵢ + f̄ᵢ₊₁.
+  // Linear rollout of the full step: δx₀ = f̄₀, δuᵢ = −kᵢ − Kᵢ δxᵢ, δxᵢ₊₁ = Fx δxᵢ + Fu δuᵢ + f̄ᵢ₊₁.
   // The FDDP step of length α is α (δx, δu) on this model, so ΔJ(α) = α d1 + ½ α² d2 with
   // d1 = Σ ℓxᵀδx + ℓuᵀδu, d2 = Σ δxᵀℓxx δx + 2 δxᵀℓxu δu + δuᵀℓuu δu.
   const std::size_t T = problem_->T();
@@ -580,8 +700,8 @@ void SolverDDP::expectedImprovement() {
   dx_[0] = fs_[0];
   for (std::size_t t = 0; t < T; ++t) {
     const ActionData& d = *datas[t];
-    du_[t] = k_[t];
-    du_[t].noalias() += K_[t] * dx_[t];
+    du_[t] = -k_[t];
+    du_[t].noalias() -= K_[t] * dx_[t];
     dx_[t + 1] = fs_[t + 1];
     dx_[t + 1].noalias() += d.Fx * dx_[t];
     dx_[t + 1].noalias() += d.Fu * du_[t];
@@ -617,8 +737,8 @@ double SolverDDP::forwardPass(double alpha, double cost_limit) {
     }
     state.diff(xs_[t], xs_try_[t], dx_[t]);
     us_try_[t] = us_[t];
-    us_try_[t].noalias() += alpha * k_[t];
-    us_try_[t].noalias() += K_[t] * dx_[t];
+    us_try_[t].noalias() -= alpha * k_[t];
+    us_try_[t].noalias() -= K_[t] * dx_[t];
     clampControl(t, us_try_[t]);
     models[t]->calc(*datas[t], xs_try_[t], us_try_[t]);
     ++timings_.forward_nodes;
@@ -639,16 +759,10 @@ double SolverDDP::forwardPass(double alpha, double cost_limit) {
   return std::isfinite(cost) ? cost : std::numeric_limits<double>::infinity();
 }
 
-bool SolverDDP::solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, int max_iter,
-                      bool is_feasible, double init_reg) {
-  if (max_iter < 0) throw std::invalid_argument("max_iter must be ≥ 0, got " + std::to_string(max_iter));
-  if (!(init_reg < 0.) && !std::isfinite(init_reg)) throw std::invalid_argument("init_reg must be finite");
-  setWarmStart(init_xs, init_us);
-  if (!init_xs.empty() && (is_feasible || !options_.feasibility_driven)) {
-    // DDP cannot start from gaps: roll the controls out (keeping the warm-start controls).
-    if (!options_.feasibility_driven) problem_->rollout(us_, xs_);
-    is_feasible_ = true;
-  }
+bool SolverDDP::solveImpl(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us,
+                          int max_iter, bool is_feasible, double init_reg) {
+  // DDP cannot start from gaps: its warm-start states are the rollout of the controls
+  setWarmStart(init_xs, init_us, is_feasible || !options_.feasibility_driven);
   for (std::size_t t = 0; t < problem_->T(); ++t) clampControl(t, us_[t]);
   early_stop_ = stop_rejected_trials && problem_->terminal_model()->nonnegative_cost();
   for (const auto& m : problem_->running_models()) early_stop_ = early_stop_ && m->nonnegative_cost();
@@ -664,13 +778,14 @@ bool SolverDDP::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
     return false;
   }
   while (true) {
-    // backward pass, increasing the regularization until Quu is positive definite
+    // backward pass, increasing the regularization until Quu is positive definite (bounded: reg_factor
+    // > 1 and reg_min > 0, so reg_ passes reg_max after finitely many increases)
     while (!backwardPass()) {
-      reg_ *= reg_factor;
-      if (reg_ > reg_max) {
+      if (!increaseRegularization()) {
         finish(SolverStatus::regularization_limit, "Quu not positive definite up to the maximum regularization");
         return false;
       }
+      if (interrupted()) return false;
     }
     expectedImprovement();
     notifyIteration();
@@ -682,6 +797,7 @@ bool SolverDDP::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
       finish(SolverStatus::max_iterations, "reached max_iter");
       return false;
     }
+    if (interrupted()) return false;
     bool accepted = false;
     for (double alpha : alphas) {
       // accepted iff cost_try < cost_limit: a small enough gradient takes any finite cost; a step
@@ -700,12 +816,15 @@ bool SolverDDP::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
         accepted = true;
         break;
       }
+      if (interrupted()) {
+        data_current_ = false;  // the trials overwrote the node data
+        return false;
+      }
     }
     if (!accepted) {
       data_current_ = false;
       step_ = 0.;
-      reg_ *= reg_factor;
-      if (reg_ > reg_max) {
+      if (!increaseRegularization()) {
         finish(SolverStatus::line_search_failed, "no step length decreased the cost, regularization at its maximum");
         return false;
       }
@@ -721,8 +840,7 @@ bool SolverDDP::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
     cost_ = cost_try_;
     if (step_ == 1. || !options_.feasibility_driven) is_feasible_ = true;
     if (step_ > th_stepdec) reg_ = std::max(reg_ / reg_factor, reg_min);
-    if (step_ <= th_stepinc) reg_ *= reg_factor;
-    if (reg_ > reg_max) {
+    if (step_ <= th_stepinc && !increaseRegularization()) {
       finish(SolverStatus::regularization_limit, "step lengths stayed tiny up to the maximum regularization");
       return false;
     }
@@ -736,13 +854,25 @@ bool SolverDDP::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
 
 // ---------------------------------------------------------------- KKT
 SolverKKT::SolverKKT(std::shared_ptr<ShootingProblem> problem) : Solver(std::move(problem)) {
-  lambdas_.resize(problem_->T() + 1);
+  for (int i = 0; i < 10; ++i) alphas.push_back(std::pow(0.5, i));
+  fitToProblem();
 }
 
-bool SolverKKT::solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, int max_iter,
-                      bool, double init_reg) {
-  if (max_iter < 0) throw std::invalid_argument("max_iter must be ≥ 0, got " + std::to_string(max_iter));
-  setWarmStart(init_xs, init_us);
+void SolverKKT::fitWorkspace() { lambdas_.resize(problem_->T() + 1); }
+
+void SolverKKT::check_settings() const {
+  Solver::check_settings();
+  if (alphas.empty()) throw std::invalid_argument("alphas must not be empty");
+  for (std::size_t i = 0; i < alphas.size(); ++i)
+    if (!(alphas[i] > 0. && alphas[i] <= 1.))
+      throw std::invalid_argument("alphas[" + std::to_string(i) + "] must be in (0, 1], got " + std::to_string(alphas[i]));
+  if (!(th_acceptstep > 0. && th_acceptstep < 1.))
+    throw std::invalid_argument("th_acceptstep must be in (0, 1), got " + std::to_string(th_acceptstep));
+}
+
+bool SolverKKT::solveImpl(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, int max_iter,
+                          bool is_feasible, double init_reg) {
+  setWarmStart(init_xs, init_us, is_feasible);
   reg_ = init_reg < 0. ? 0. : init_reg;
   const std::size_t T = problem_->T();
   const auto& models = problem_->running_models();
@@ -765,6 +895,7 @@ bool SolverKKT::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
   }
   iter_ = 0;
   step_ = 0.;
+  merit_mu_ = 0.;
   timings_ = SolverTimings();
   notifyStart();
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
@@ -837,6 +968,7 @@ bool SolverKKT::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
     for (std::size_t t = 0; t < T; ++t)
       grad_ += datas[t]->Lx.dot(sol.segment(xoff[t], fs_[t].size())) + datas[t]->Lu.dot(sol.segment(uoff[t], us_[t].size()));
     grad_ += dT.Lx.dot(sol.segment(xoff[T], fs_[T].size()));
+    grad_sign_ = grad_ < 0. ? -1 : 1;
     grad_ = std::abs(grad_);
     stop_ = step_norm * step_norm;
     kkt_residual_ = step_norm;
@@ -849,17 +981,79 @@ bool SolverKKT::solve(const std::vector<VectorXd>& init_xs, const std::vector<Ve
       finish(SolverStatus::max_iterations, "reached max_iter");
       return false;
     }
-    // full Newton step
+    // line search on φ(α) = cost + μ ‖gaps‖₁ (Nocedal & Wright, Alg. 18.3). The Newton step satisfies
+    // the linearized dynamics, so φ's directional derivative is D = ∇ℓᵀ d − μ ‖f̄‖₁; μ grows to make
+    // D ≤ −½ μ ‖f̄‖₁ with the model's curvature (NW eq. 18.36, ρ = ½) and stays above ‖λ‖∞.
+    double gaps_l1 = 0., lambda_inf = 0., curvature = 0.;
     for (std::size_t t = 0; t <= T; ++t) {
-      const auto& state = t < T ? models[t]->state() : problem_->terminal_model()->state();
-      VectorXd xnew(xs_[t].size());
-      state->integrate(xs_[t], sol.segment(xoff[t], fs_[t].size()), xnew);
-      xs_[t] = xnew;
+      gaps_l1 += fs_[t].lpNorm<1>();
+      lambda_inf = std::max(lambda_inf, lambdas_[t].lpNorm<Eigen::Infinity>());
     }
-    for (std::size_t t = 0; t < T; ++t) us_[t] += sol.segment(uoff[t], us_[t].size());
-    step_ = 1.;
+    for (std::size_t t = 0; t < T; ++t) {
+      const ActionData& d = *datas[t];
+      const auto dx = sol.segment(xoff[t], fs_[t].size());
+      const auto du = sol.segment(uoff[t], us_[t].size());
+      curvature += dx.dot(d.Lxx * dx) + 2. * dx.dot(d.Lxu * du) + du.dot(d.Luu * du);
+    }
+    curvature += sol.segment(xoff[T], fs_[T].size()).dot(dT.Lxx * sol.segment(xoff[T], fs_[T].size()));
+    const double gradient_step = grad_ * (grad_sign_ < 0 ? -1. : 1.);
+    if (gaps_l1 > 0.) merit_mu_ = std::max({merit_mu_, 1.1 * lambda_inf,
+                                            (gradient_step + 0.5 * std::max(curvature, 0.)) / (0.5 * gaps_l1)});
+    const double merit0 = cost_ + merit_mu_ * gaps_l1;
+    const double slope = gradient_step - merit_mu_ * gaps_l1;
+    xs_try_.resize(T + 1);
+    us_try_.resize(T);
+    bool accepted = false;
+    if (slope < 0.) {
+      for (double alpha : alphas) {
+        for (std::size_t t = 0; t <= T; ++t) {
+          const auto& state = t < T ? models[t]->state() : problem_->terminal_model()->state();
+          xs_try_[t].resize(xs_[t].size());
+          state->integrate(xs_[t], alpha * sol.segment(xoff[t], fs_[t].size()), xs_try_[t]);
+        }
+        for (std::size_t t = 0; t < T; ++t) us_try_[t] = us_[t] + alpha * sol.segment(uoff[t], us_[t].size());
+        double cost_try;
+        {
+          ScopedTimer timer(timings_.forward);
+          ++timings_.forward_passes;
+          timings_.forward_nodes += long(T);
+          cost_try = problem_->calc(xs_try_, us_try_);
+        }
+        double gaps_try = 0.;
+        VectorXd gap(fs_[0].size());
+        models[0]->state()->diff(xs_try_[0], problem_->x0(), gap);
+        gaps_try += gap.lpNorm<1>();
+        for (std::size_t t = 0; t < T; ++t) {
+          const auto& state = t + 1 < T ? models[t + 1]->state() : problem_->terminal_model()->state();
+          gap.resize(fs_[t + 1].size());
+          state->diff(xs_try_[t + 1], datas[t]->xnext, gap);
+          gaps_try += gap.lpNorm<1>();
+        }
+        const double merit = cost_try + merit_mu_ * gaps_try;
+        if (std::isfinite(merit) && merit <= merit0 + th_acceptstep * alpha * slope) {
+          step_ = alpha;
+          accepted = true;
+          break;
+        }
+        if (interrupted()) return false;
+      }
+    }
+    if (!accepted) {
+      // no descent on the merit: regularize the Hessian (Levenberg–Marquardt) and try again
+      step_ = 0.;
+      reg_ = std::max(reg_ * reg_factor, reg_min);
+      if (reg_ > reg_max) {
+        finish(SolverStatus::line_search_failed, "no step length decreased the merit function, regularization at its maximum");
+        return false;
+      }
+    } else {
+      std::swap(xs_, xs_try_);
+      std::swap(us_, us_try_);
+      if (step_ == 1. && reg_ > 0.) reg_ = reg_ / reg_factor < reg_min ? 0. : reg_ / reg_factor;
+    }
     ++iter_;
     is_feasible_ = false;
+    if (interrupted()) return false;
   }
 }
 

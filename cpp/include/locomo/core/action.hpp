@@ -15,6 +15,7 @@ class ActionModel;
 struct ActionData {
   explicit ActionData(const ActionModel& model);
   virtual ~ActionData() = default;
+  std::uint64_t model_id;  // ActionModel::id() of the model that created it (see owned_by)
   VectorXd xnext;
   double cost = 0.;
   MatrixXd Fx, Fu;
@@ -36,6 +37,14 @@ class ActionModel {
   virtual void calc(ActionData& data, const VecRef& x) const = 0;
   virtual void calcDiff(ActionData& data, const VecRef& x) const = 0;
   virtual std::shared_ptr<ActionData> createData() const { return std::make_shared<ActionData>(*this); }
+  /// > 0 for a symplectic-Euler node (IntegratedActionModelEuler: its data is an
+  /// IntegratedActionDataEuler): the time step, with which the DDP family exploits the structure of its
+  /// Fx, Fu. 0 for every other model.
+  virtual double symplectic_euler_dt() const { return 0.; }
+  /// Unique per model object in this process (copies get their own): ties data to the model that made it.
+  std::uint64_t id() const { return id_.value; }
+  /// data was created by this model (createData), so calc may cast it to its own data type.
+  bool owns(const ActionData& data) const { return data.model_id == id_.value; }
   /// ℓ(x, u) ≥ 0 and ℓ_N(x) ≥ 0 everywhere (a model must opt in). With every node nonnegative, the
   /// line search drops a trial as soon as its cost so far rules it out.
   virtual bool nonnegative_cost() const { return false; }
@@ -49,6 +58,10 @@ class ActionModel {
   int ng() const { return ng_; }
   int nh() const { return nh_; }
 
+  /// What a solve holds while it runs (this model, its costs, residuals, contact sets): their mutators
+  /// throw meanwhile.
+  virtual void collect_uses(std::vector<const UseCount*>& out) const;
+
   /// Control bounds lb ≤ u ≤ ub (default ±inf).
   void set_control_bounds(const VecRef& lb, const VecRef& ub);
   const VectorXd& u_lb() const { return u_lb_; }
@@ -56,6 +69,8 @@ class ActionModel {
   bool has_control_bounds() const { return has_control_bounds_; }
 
  protected:
+  ObjectId id_;
+  UseCount uses_;
   std::shared_ptr<State> state_;
   int nu_, ng_, nh_;
   VectorXd u_lb_, u_ub_;
@@ -67,6 +82,7 @@ class DifferentialActionModel;
 struct DifferentialActionData {
   explicit DifferentialActionData(const DifferentialActionModel& model);
   virtual ~DifferentialActionData() = default;
+  std::uint64_t model_id;  // DifferentialActionModel::id() of the model that created it
   VectorXd xout;      // accelerations (nv)
   MatrixXd Fx, Fu;    // ∂a/∂x (nv × ndx), ∂a/∂u (nv × nu)
   double cost = 0.;
@@ -92,6 +108,9 @@ class DifferentialActionModel {
 
   const std::shared_ptr<State>& state() const { return state_; }
   const std::shared_ptr<CostSum>& costs() const { return costs_; }
+  std::uint64_t id() const { return id_.value; }
+  bool owns(const DifferentialActionData& data) const { return data.model_id == id_.value; }
+  virtual void collect_uses(std::vector<const UseCount*>& out) const;
   /// The cost is the CostSum's alone.
   bool nonnegative_cost() const { return !costs_ || costs_->nonnegative(); }
   int nu() const { return nu_; }
@@ -116,6 +135,8 @@ class DifferentialActionModel {
   void calcCosts(DifferentialActionData& data, const VecRef& x, const VecRef& u) const;
   void calcCostsDiff(DifferentialActionData& data, const VecRef& x, const VecRef& u) const;
 
+  ObjectId id_;
+  UseCount uses_;
   std::shared_ptr<State> state_;
   int nu_;
   std::shared_ptr<CostSum> costs_;

@@ -66,6 +66,8 @@ class CostSum {
   bool nonnegative() const;
   /// Cost of one named term in data (after calc).
   double term_cost(const CostSumData& data, const std::string& name) const;
+  /// The use counts of this sum and of its terms' residuals (held by a solve: ShootingProblem::Lock).
+  void collect_uses(std::vector<const UseCount*>& out) const;
 
  private:
   std::size_t index(const std::string& name) const;
@@ -73,6 +75,7 @@ class CostSum {
   int nu_;
   std::vector<CostTerm> terms_;
   VectorXd u_zero_;
+  UseCount uses_;
 };
 
 }  // namespace locomo

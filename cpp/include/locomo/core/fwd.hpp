@@ -2,12 +2,15 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <atomic>
+#include <cstdint>
 #include <cmath>
 #include <memory>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace locomo {
 
@@ -20,6 +23,39 @@ using MatOut = Eigen::Ref<Eigen::MatrixXd>;
 
 /// Which argument of a binary manifold operation a Jacobian is taken with respect to.
 enum class Argument { first, second };
+
+/// How many solves use an object that may change between solves (cost sums, references, bounds,
+/// contact sets): its mutators throw std::runtime_error while a solve holds it (ShootingProblem::Lock).
+class UseCount {
+ public:
+  UseCount() = default;
+  UseCount(const UseCount&) {}
+  UseCount& operator=(const UseCount&) { return *this; }
+  void acquire() const { count_.fetch_add(1, std::memory_order_acq_rel); }
+  void release() const { count_.fetch_sub(1, std::memory_order_acq_rel); }
+  void check_unused(std::string_view what) const {
+    if (count_.load(std::memory_order_acquire) != 0)
+      throw std::runtime_error("can't " + std::string(what) + " while a solve uses it");
+  }
+
+ private:
+  mutable std::atomic<int> count_{0};
+};
+
+/// A process-wide unique number per object; a copy gets a new one. Models carry one and their data the
+/// model's, so a data object can be checked against the model it is passed to (ActionModel::owns).
+struct ObjectId {
+  ObjectId() : value(next()) {}
+  ObjectId(const ObjectId&) : value(next()) {}
+  ObjectId& operator=(const ObjectId&) { return *this; }
+  std::uint64_t value;
+
+ private:
+  static std::uint64_t next() {
+    static std::atomic<std::uint64_t> counter{0};
+    return ++counter;
+  }
+};
 
 /// Names are string_views so that checks that pass never allocate.
 /// Throw std::invalid_argument naming the quantity, the expected and the actual size.

@@ -16,6 +16,7 @@ class IntegratedActionModel : public ActionModel {
   IntegratedActionModel(std::shared_ptr<DifferentialActionModel> differential, double dt);
   const std::shared_ptr<DifferentialActionModel>& differential() const { return differential_; }
   double dt() const { return dt_; }
+  void collect_uses(std::vector<const UseCount*>& out) const override;
   /// Positive weights (dt, RK4's) of the differential model's costs.
   bool nonnegative_cost() const override { return differential_->nonnegative_cost(); }
 
@@ -35,6 +36,7 @@ struct IntegratedActionDataEuler : public ActionData {
 class IntegratedActionModelEuler : public IntegratedActionModel {
  public:
   IntegratedActionModelEuler(std::shared_ptr<DifferentialActionModel> differential, double dt);
+  double symplectic_euler_dt() const override { return dt_; }
   void calc(ActionData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ActionData& data, const VecRef& x, const VecRef& u) const override;
   void calc(ActionData& data, const VecRef& x) const override;

@@ -1,6 +1,10 @@
 // Shooting problem: x0, N running nodes and a terminal node; evaluates all nodes (in parallel).
+// Mutable for receding horizons and consensus loops: x0, a node's model (update_model) and the horizon
+// (circular_append) can change between solves; the node data and the solvers' buffers are reused where
+// sizes agree. A problem is used by one solve or evaluation at a time (Lock).
 #pragma once
 
+#include <atomic>
 #include <vector>
 
 #include "locomo/core/action.hpp"
@@ -22,6 +26,31 @@ class ShootingProblem {
   /// Controls holding each xs[i] still (ActionModel::quasiStatic).
   std::vector<VectorXd> quasiStatic(const std::vector<VectorXd>& xs);
 
+  /// Replaces the model of running node t (t < T) and its data (`data`, if given, must be the model's
+  /// own: from model->createData(), e.g. kept from an earlier node of that model).
+  void update_model(std::size_t t, std::shared_ptr<ActionModel> model, std::shared_ptr<ActionData> data = nullptr);
+  void update_terminal_model(std::shared_ptr<ActionModel> model, std::shared_ptr<ActionData> data = nullptr);
+  /// Receding horizon: drops node 0, shifts the others down and appends `model` as node T − 1. Node 0's
+  /// data is reused for the new node when `model` created it (a periodic gait cycles through its
+  /// models: no allocation), else `data` or a new one.
+  void circular_append(std::shared_ptr<ActionModel> model, std::shared_ptr<ActionData> data = nullptr);
+  /// Incremented by every change of a node (solvers re-fit their buffers when it moved).
+  long revision() const { return revision_; }
+
+  /// One solve or evaluation at a time: a second one (another thread) or a change of the problem while
+  /// it runs throws std::runtime_error instead of racing on the node data.
+  class Lock {
+   public:
+    Lock(const ShootingProblem& problem, const char* what);
+    ~Lock();
+    Lock(const Lock&) = delete;
+    Lock& operator=(const Lock&) = delete;
+
+   private:
+    const ShootingProblem& problem_;
+  };
+  bool busy() const { return busy_.load(std::memory_order_acquire); }
+
   /// Throws std::invalid_argument unless xs (N+1 states) and us (N controls) fit the models.
   void check_trajectory(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) const;
 
@@ -42,8 +71,17 @@ class ShootingProblem {
   std::shared_ptr<ActionModel> terminal_;
   std::vector<std::shared_ptr<ActionData>> running_data_;
   std::shared_ptr<ActionData> terminal_data_;
+  /// Checks a model (and its data) for node t of this problem.
+  std::shared_ptr<ActionData> checked_node(const char* what, const std::shared_ptr<ActionModel>& model,
+                                           std::shared_ptr<ActionData> data) const;
+  void check_idle(const char* what) const;
+  /// The use counts of every node's parts (deduplicated), held by a Lock.
+  void collect_uses();
+  std::vector<const UseCount*> uses_;
   int nthreads_ = 1;
   double cost_ = 0.;
+  long revision_ = 0;
+  mutable std::atomic<bool> busy_{false};
 };
 
 }  // namespace locomo

@@ -25,6 +25,7 @@ struct ResidualData {
   VectorXd r;
   MatrixXd Rx, Ru;
   DataCollector* shared;  // not owned
+  std::uint64_t residual_id = 0;  // the residual that created it (Residual::owns)
 };
 
 class Residual {
@@ -38,7 +39,15 @@ class Residual {
   /// Terminal node: no control; evaluated at u = 0.
   void calc(ResidualData& data, const VecRef& x) const { calc(data, x, u_zero_); }
   void calcDiff(ResidualData& data, const VecRef& x) const { calcDiff(data, x, u_zero_); }
-  virtual std::shared_ptr<ResidualData> createData(DataCollector* shared) const;
+  /// The residual's data (marked as this residual's: owns).
+  std::shared_ptr<ResidualData> createData(DataCollector* shared) const {
+    auto d = makeData(shared);
+    d->residual_id = id_.value;
+    return d;
+  }
+  bool owns(const ResidualData& data) const { return data.residual_id == id_.value; }
+  /// Held by the solves that use this residual (set_reference throws meanwhile).
+  const UseCount& uses() const { return uses_; }
   /// True when the residual adds its own Gauss–Newton terms under a diagonal activation Hessian
   /// (addDiagonalGaussNewton) through the structure of its Jacobians; the cost sum otherwise stacks the
   /// rows of the dense Jacobians (CostSum::calcDiff).
@@ -56,6 +65,10 @@ class Residual {
   bool u_dependent() const { return u_dependent_; }
 
  protected:
+  virtual std::shared_ptr<ResidualData> makeData(DataCollector* shared) const;
+  ObjectId id_;
+  UseCount uses_;
+
   std::shared_ptr<State> state_;
   int nr_, nu_;
   bool q_dependent_, v_dependent_, u_dependent_;
@@ -67,9 +80,10 @@ class ResidualState : public Residual {
  public:
   ResidualState(std::shared_ptr<State> state, const VecRef& reference, int nu);
   const VectorXd& reference() const { return reference_; }
+  void set_reference(const VecRef& reference);
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
-  std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
+  std::shared_ptr<ResidualData> makeData(DataCollector* shared) const override;
   /// Rx = blockdiag(D, I) (State::dense_jacobian_block): only D enters the products.
   bool has_structured_gauss_newton() const override { return true; }
   void addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr,
@@ -84,9 +98,10 @@ class ResidualControl : public Residual {
  public:
   ResidualControl(std::shared_ptr<State> state, const VecRef& reference);
   const VectorXd& reference() const { return reference_; }
+  void set_reference(const VecRef& reference);
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
-  std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
+  std::shared_ptr<ResidualData> makeData(DataCollector* shared) const override;
   /// Ru = I: Lu += w Ar, Luu += w Arr.
   bool has_structured_gauss_newton() const override { return true; }
   void addDiagonalGaussNewton(const ResidualData& data, double w, const VecRef& Ar, const MatrixXd& Arr,

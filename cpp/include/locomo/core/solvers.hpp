@@ -16,11 +16,14 @@
 #include <memory>
 #include <vector>
 
+#include "locomo/core/parallel.hpp"
 #include "locomo/core/problem.hpp"
 
 namespace locomo {
 
-enum class SolverStatus { not_started, converged, max_iterations, line_search_failed, regularization_limit, non_finite };
+enum class SolverStatus {
+  not_started, converged, max_iterations, line_search_failed, regularization_limit, non_finite, interrupted
+};
 const char* to_string(SolverStatus status);
 
 class Solver;
@@ -69,15 +72,26 @@ class CallbackLogger : public Callback {
   std::vector<double> costs, stops, grads, steps, regularizations, gaps;
 };
 
+/// The feedback policy of a solution, in Crocoddyl's convention:
+///   u = u* − α k − K (x ⊖ x*)   (α = 1 after convergence: u = u* − K (x ⊖ x*) along the solution),
+/// k = Quu⁻¹ Qu and K = Quu⁻¹ Qux from the last backward pass.
 class Solver {
  public:
   explicit Solver(std::shared_ptr<ShootingProblem> problem);
   virtual ~Solver() = default;
 
   /// Solves from a warm start (empty: us = 0, xs = rollout(us)). Returns true when converged:
-  /// stop < th_stop with gaps ‖f̄‖∞ ≤ th_gaps.
-  virtual bool solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us,
-                     int max_iter = 100, bool is_feasible = false, double init_reg = -1.) = 0;
+  /// stop < th_stop with gaps ‖f̄‖∞ ≤ th_gaps. is_feasible: xs are replaced by the rollout of us (the
+  /// warm start is then feasible by construction). Throws std::invalid_argument on bad settings and
+  /// std::runtime_error if the problem is being solved or evaluated elsewhere.
+  bool solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us,
+             int max_iter = 100, bool is_feasible = false, double init_reg = -1.);
+
+  /// u = us[t] − K[t] (x ⊖ xs[t]): the Riccati feedback policy at node t (Crocoddyl's sign).
+  void policy(std::size_t t, const VecRef& x, VecOut u) const;
+
+  /// Throws std::invalid_argument naming the first setting out of its range.
+  virtual void check_settings() const;
 
   const std::shared_ptr<ShootingProblem>& problem() const { return problem_; }
   const std::vector<VectorXd>& xs() const { return xs_; }
@@ -97,16 +111,30 @@ class Solver {
   bool is_feasible() const { return is_feasible_; }
   const SolverTimings& timings() const { return timings_; }
 
-  void set_callbacks(std::vector<std::shared_ptr<Callback>> callbacks) { callbacks_ = std::move(callbacks); }
+  /// Throws std::invalid_argument for a null callback.
+  void set_callbacks(std::vector<std::shared_ptr<Callback>> callbacks);
   const std::vector<std::shared_ptr<Callback>>& callbacks() const { return callbacks_; }
+
+  /// Asked between iterations and between line-search trials; true ends the solve with status
+  /// `interrupted`, xs/us at the last accepted iterate (the Python binding checks for Ctrl-C here).
+  std::function<bool()> interrupt_requested;
 
   double th_stop = 1e-9;   // on stop = Σ ‖Quᵢ‖² (free controls)
   double th_gaps = 1e-9;   // ‖f̄‖∞ below which the trajectory counts as feasible
   double reg_min = 1e-9, reg_max = 1e9, reg_factor = 10.;
 
  protected:
+  virtual bool solveImpl(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us,
+                         int max_iter, bool is_feasible, double init_reg) = 0;
+  /// true (and status interrupted) if interrupt_requested says so.
+  bool interrupted();
+  /// Sizes the per-node buffers to the problem (after a change of its nodes: ShootingProblem::revision);
+  /// buffers whose size did not change are kept, so a receding horizon allocates nothing.
+  void fitToProblem();
+  /// The solver's own per-node buffers and workspace (called by fitToProblem).
+  virtual void fitWorkspace() = 0;
   /// Copies and checks the warm start; fills us = 0 / xs = rollout when empty.
-  void setWarmStart(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us);
+  void setWarmStart(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, bool is_feasible);
   void finish(SolverStatus status, const char* message);
   void notifyStart();
   void notifyIteration();
@@ -124,6 +152,7 @@ class Solver {
   std::string status_message_ = "not started";
   std::vector<std::shared_ptr<Callback>> callbacks_;
   SolverTimings timings_;
+  long fitted_revision_ = -1;
 };
 
 /// Projected-Newton QP  min ½ xᵀHx + qᵀx  s.t. lb ≤ x ≤ ub, preallocated for n variables.
@@ -133,8 +162,9 @@ class BoxQP {
   /// Solves from x (updated in place); afterwards free(i) tells which bounds are inactive and
   /// the Cholesky factor of H on the free set is kept for solveFree.
   bool solve(const MatRef& H, const VecRef& q, const VecRef& lb, const VecRef& ub, VecOut x);
-  /// X(free rows) = −H_ff⁻¹ B(free rows), X(clamped rows) = 0.
+  /// X(free rows) = H_ff⁻¹ B(free rows), X(clamped rows) = 0 (the feedback gain K in Crocoddyl's sign).
   void feedback(const MatRef& B, MatOut X);
+  int n() const { return n_; }
   int nfree() const { return nfree_; }
   bool is_free(int i) const { return free_[i]; }
 
@@ -156,8 +186,7 @@ struct DDPOptions {
 class SolverDDP : public Solver {
  public:
   SolverDDP(std::shared_ptr<ShootingProblem> problem, DDPOptions options = {false, false});
-  bool solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, int max_iter = 100,
-             bool is_feasible = false, double init_reg = -1.) override;
+  void check_settings() const override;
 
   const std::vector<VectorXd>& Vx() const { return Vx_; }
   const std::vector<MatrixXd>& Vxx() const { return Vxx_; }
@@ -167,12 +196,17 @@ class SolverDDP : public Solver {
   double d2() const { return d2_; }
   const DDPOptions& options() const { return options_; }
 
-  std::vector<double> alphas;  // line-search step lengths, 1, ½, …, 2⁻⁹
+  std::vector<double> alphas;  // line-search step lengths in (0, 1], 1, ½, …, 2⁻⁹
   bool use_structure = true;   // Euler nodes of (q, v) states: structured Riccati products (eulerQFunction)
   bool stop_rejected_trials = true;  // nonnegative node costs: a trial stops once its cost so far rules it out
   double th_acceptstep = 0.1, th_acceptnegstep = 2., th_stepdec = 0.5, th_stepinc = 0.01, th_grad = 1e-12;
 
  protected:
+  bool solveImpl(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, int max_iter,
+                 bool is_feasible, double init_reg) override;
+  /// reg_ ← reg_ · reg_factor (at least reg_min); false once it exceeds reg_max.
+  bool increaseRegularization();
+  void fitWorkspace() override;
   /// calc (if needed) + the terminal calcDiff + gaps; returns false on non-finite values. The running
   /// nodes' calcDiff is left pending, for pipelinedBackwardPass.
   bool evaluate(bool recalc);
@@ -218,6 +252,7 @@ class SolverDDP : public Solver {
   bool early_stop_ = false;  // stop_rejected_trials and every node's cost ≥ 0 (checked per solve: costs can change)
   long pending_diff_ = -1;     // running nodes 0 … pending_diff_ still wait for their calcDiff
   std::unique_ptr<std::atomic<bool>[]> diff_ready_;  // per node, in pipelinedBackwardPass
+  std::size_t diff_ready_size_ = std::size_t(-1);
 };
 
 class SolverFDDP : public SolverDDP {
@@ -235,21 +270,32 @@ class SolverBoxFDDP : public SolverDDP {
 
 /// Newton on the KKT conditions of the whole horizon:
 ///   min Σ ½[δx;δu]ᵀ∇²ℓ[δx;δu] + ∇ℓᵀ[δx;δu]  s.t.  δx₀ = f̄₀, δxᵢ₊₁ = Fxᵢ δxᵢ + Fuᵢ δuᵢ + f̄ᵢ₊₁,
-/// one sparse LU solve per iteration and a full step. The reference the other solvers are tested
-/// against. It allocates (sparse factorization) and ignores control bounds.
+/// one sparse LU solve per iteration, then a line search on an ℓ1 merit function. The reference the
+/// other solvers are tested against. It allocates (sparse factorization) and ignores control bounds.
 class SolverKKT : public Solver {
  public:
   explicit SolverKKT(std::shared_ptr<ShootingProblem> problem);
-  bool solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, int max_iter = 100,
-             bool is_feasible = false, double init_reg = -1.) override;
   /// Multipliers of the dynamics constraints (co-states), one per node.
   const std::vector<VectorXd>& lambdas() const { return lambdas_; }
   /// ‖KKT residual‖∞ at the last linearization.
   double kkt_residual() const { return kkt_residual_; }
 
+  /// Line search on the merit φ(α) = cost + μ ‖gaps‖₁ along the Newton step (Nocedal & Wright,
+  /// Alg. 18.3): μ grows to keep the step a descent direction of φ; alphas as in the DDP family.
+  std::vector<double> alphas;
+  double th_acceptstep = 1e-4;  // Armijo constant on φ
+
+  void check_settings() const override;
+
+ protected:
+  bool solveImpl(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, int max_iter,
+                 bool is_feasible, double init_reg) override;
+
  private:
-  std::vector<VectorXd> lambdas_;
-  double kkt_residual_ = 0.;
+  void fitWorkspace() override;
+  std::vector<VectorXd> lambdas_, xs_try_, us_try_;
+  double kkt_residual_ = 0., merit_mu_ = 0.;
+  int grad_sign_ = 1;
 };
 
 }  // namespace locomo

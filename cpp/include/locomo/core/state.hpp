@@ -2,6 +2,8 @@
 // Second-order states split x = (q, v) and dx = (dq, dv) with nv = ndx / 2 velocity coordinates.
 #pragma once
 
+#include <cstdint>
+
 #include "locomo/core/fwd.hpp"
 
 namespace locomo {
@@ -18,6 +20,13 @@ class State {
 
   virtual VectorXd zero() const = 0;
   virtual VectorXd rand() const = 0;
+  /// A random state from a seeded generator: the same seed gives the same state on every platform.
+  virtual VectorXd rand(std::uint64_t seed) const = 0;
+  /// Parts built on `other` (residuals, contacts, actuation, costs) may be combined with this state:
+  /// the same kind of state and, for robots, the same robot model (not only the same nq and nv).
+  virtual bool compatible_with(const State& other) const;
+  /// What the state is, for error messages ("robot 'anymal' (nq 19, nv 18)").
+  virtual std::string describe() const;
   /// xout = x ⊕ dx
   virtual void integrate(const VecRef& x, const VecRef& dx, VecOut xout) const = 0;
   /// dxout = x1 ⊖ x0
@@ -42,7 +51,11 @@ class State {
   virtual int dense_jacobian_block() const { return ndx_; }
 
   /// Throws unless x has size nx and is finite.
-  void check_state(std::string_view name, const VecRef& x) const { check_vector(name, x, nx_); }
+  /// Throws std::invalid_argument naming `name` unless x is a valid state: size nx, finite, and (robots)
+  /// unit quaternions and unit complex numbers of SO(2) joints.
+  virtual void check_state(std::string_view name, const VecRef& x) const { check_vector(name, x, nx_); }
+  /// Throws std::invalid_argument unless `part`'s state is compatible with this one.
+  void check_compatible(std::string_view part, const State& other) const;
 
  protected:
   int nq_, nv_, nx_, ndx_;
@@ -56,6 +69,7 @@ class StateVector : public State {
 
   VectorXd zero() const override;
   VectorXd rand() const override;
+  VectorXd rand(std::uint64_t seed) const override;
   void integrate(const VecRef& x, const VecRef& dx, VecOut xout) const override;
   void diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const override;
   void Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const override;

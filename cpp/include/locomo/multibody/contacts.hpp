@@ -169,12 +169,9 @@ class NamedConstraintSet {
     if (!model) throw std::invalid_argument(kind_ + " '" + name + "' is null");
     if (has(name))
       throw std::invalid_argument("duplicate " + kind_ + " name '" + name + "'; " + kind_ + "s: " + joined_names());
-    const auto& a = model->state()->model();
-    const auto& b = state_->model();
-    if (a.nq != b.nq || a.nv != b.nv || a.nframes != b.nframes)
-      throw std::invalid_argument(kind_ + " '" + name + "' belongs to another robot (nq " + std::to_string(a.nq) +
-                                  ", nv " + std::to_string(a.nv) + "; expected nq " + std::to_string(b.nq) +
-                                  ", nv " + std::to_string(b.nv) + ")");
+    if (!state_->compatible_with(*model->state()))
+      throw std::invalid_argument(kind_ + " '" + name + "' belongs to another robot: " + model->state()->describe() +
+                                  ", expected " + state_->describe());
     if (nu_ >= 0 && model->nu() >= 0 && model->nu() != nu_)
       throw std::invalid_argument(kind_ + " '" + name + "' has nu " + std::to_string(model->nu()) + ", expected " +
                                   std::to_string(nu_));
@@ -184,7 +181,11 @@ class NamedConstraintSet {
     check_not_frozen("remove");
     entries_.erase(entries_.begin() + long(index(name)));
   }
-  void set_active(const std::string& name, bool active) { entries_[index(name)].active = active; }
+  void set_active(const std::string& name, bool active) {
+    uses_.check_unused("activate or deactivate a " + kind_);
+    entries_[index(name)].active = active;
+  }
+  const UseCount& uses() const { return uses_; }
   bool is_active(const std::string& name) const { return entries_[index(name)].active; }
   bool has(const std::string& name) const {
     for (const auto& e : entries_)
@@ -237,6 +238,20 @@ class NamedConstraintSet {
     for (std::size_t i = 0; i < entries_.size(); ++i) s += (i ? ", " : "") + entries_[i].name;
     return s;
   }
+ public:
+  /// Two constraints on one frame make the KKT system singular (NaN forces) unless the dynamics are
+  /// damped: throws std::invalid_argument naming them when damping is 0.
+  void check_distinct_frames(double damping) const {
+    if (damping > 0.) return;
+    for (std::size_t i = 0; i < entries_.size(); ++i)
+      for (std::size_t j = 0; j < i; ++j)
+        if (entries_[i].model->frame_id() == entries_[j].model->frame_id())
+          throw std::invalid_argument(kind_ + "s '" + entries_[j].name + "' and '" + entries_[i].name +
+                                      "' are both on frame '" + entries_[i].model->frame_name() +
+                                      "': the KKT system is singular; give the dynamics a damping > 0");
+  }
+
+ protected:
   void check_not_frozen(const char* what) const {
     if (frozen_)
       throw std::invalid_argument("cannot " + std::string(what) + " a " + kind_ + ": this " + kind_ +
@@ -248,6 +263,7 @@ class NamedConstraintSet {
   std::string kind_;
   std::vector<Entry> entries_;
   mutable bool frozen_ = false;
+  UseCount uses_;
 };
 
 class ContactSet : public NamedConstraintSet<ContactModel> {

@@ -101,6 +101,10 @@ class DifferentialActionModelContactFwdDynamics : public DifferentialActionModel
   const std::shared_ptr<Actuation>& actuation() const { return actuation_; }
   const std::shared_ptr<ContactSet>& contacts() const { return contacts_; }
   double damping() const { return damping_; }
+  void collect_uses(std::vector<const UseCount*>& out) const override {
+    DifferentialActionModel::collect_uses(out);
+    out.push_back(&contacts_->uses());
+  }
 
  protected:
   void calcDynamics(DifferentialActionData& data, const VecRef& x, const VecRef& u) const override;

@@ -86,6 +86,11 @@ class ActionModelImpulseFwdDynamics : public ActionModel {
   const std::shared_ptr<CostSum>& costs() const { return costs_; }
   double restitution() const { return restitution_; }
   double damping() const { return damping_; }
+  void collect_uses(std::vector<const UseCount*>& out) const override {
+    ActionModel::collect_uses(out);
+    out.push_back(&impulses_->uses());
+    if (costs_) costs_->collect_uses(out);
+  }
 
  private:
   void calcImpulse(ActionDataImpulseFwdDynamics& d, const VecRef& x) const;

@@ -39,7 +39,7 @@ class ResidualFramePlacement : public ResidualMultibody {
                          int nu = -1);
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
-  std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
+  std::shared_ptr<ResidualData> makeData(DataCollector* shared) const override;
   const std::string& frame() const { return frame_; }
   pinocchio::FrameIndex frame_id() const { return frame_id_; }
   Eigen::Matrix4d reference() const { return reference_.toHomogeneousMatrix(); }
@@ -58,7 +58,7 @@ class ResidualFrameTranslation : public ResidualMultibody {
                            int nu = -1);
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
-  std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
+  std::shared_ptr<ResidualData> makeData(DataCollector* shared) const override;
   const std::string& frame() const { return frame_; }
   pinocchio::FrameIndex frame_id() const { return frame_id_; }
   const Eigen::Vector3d& reference() const { return reference_; }
@@ -77,7 +77,7 @@ class ResidualFrameRotation : public ResidualMultibody {
                         int nu = -1);
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
-  std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
+  std::shared_ptr<ResidualData> makeData(DataCollector* shared) const override;
   const std::string& frame() const { return frame_; }
   pinocchio::FrameIndex frame_id() const { return frame_id_; }
   const Eigen::Matrix3d& reference() const { return reference_; }
@@ -98,7 +98,7 @@ class ResidualFrameVelocity : public ResidualMultibody {
                         const std::string& reference_frame = "local", int nu = -1);
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
-  std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
+  std::shared_ptr<ResidualData> makeData(DataCollector* shared) const override;
   const std::string& frame() const { return frame_; }
   pinocchio::FrameIndex frame_id() const { return frame_id_; }
   const VectorXd& reference() const { return reference_; }
@@ -119,7 +119,7 @@ class ResidualCoMPosition : public ResidualMultibody {
   ResidualCoMPosition(std::shared_ptr<StateMultibody> state, const VecRef& reference, int nu = -1);
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
-  std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
+  std::shared_ptr<ResidualData> makeData(DataCollector* shared) const override;
   const Eigen::Vector3d& reference() const { return reference_; }
   void set_reference(const VecRef& reference);
 
@@ -134,7 +134,7 @@ class ResidualCentroidalMomentum : public ResidualMultibody {
   ResidualCentroidalMomentum(std::shared_ptr<StateMultibody> state, const VecRef& reference, int nu = -1);
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
-  std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
+  std::shared_ptr<ResidualData> makeData(DataCollector* shared) const override;
   const VectorXd& reference() const { return reference_; }
   void set_reference(const VecRef& reference);
 
@@ -226,7 +226,7 @@ class ResidualContactLinear : public ResidualMultibody {
   void calc(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   void calcDiff(ResidualData& data, const VecRef& x, const VecRef& u) const override;
   /// Throws unless the shared data has the contact, with at least A.cols() force entries.
-  std::shared_ptr<ResidualData> createData(DataCollector* shared) const override;
+  std::shared_ptr<ResidualData> makeData(DataCollector* shared) const override;
   const std::string& contact() const { return contact_; }
 
  protected:

@@ -37,6 +37,9 @@ class Robot {
   int nv() const { return model_.nv; }
   bool floating_base() const { return floating_base_; }
   double mass() const { return mass_; }
+  /// Equal for robots with the same joints, frames and masses (two loads of one URDF), different for
+  /// different robots even when nq and nv agree (ANYmal, HyQ, Solo12 and Talos' legs are all 19/18).
+  std::size_t fingerprint() const { return fingerprint_; }
 
   /// Joint names (the universe excluded), in model order.
   std::vector<std::string> joint_names() const;
@@ -66,12 +69,18 @@ class Robot {
   /// (each calc and calcDiff recomputes what it needs from x and u), so one Data per thread stays in
   /// cache from node to node, where one per node (~400 kB for ANYmal, little of it touched) would not.
   pinocchio::Data& thread_data() const;
+  /// thread_data() at the start of a node's calc or calcDiff. With LOCOMO_POISON_WORKSPACE=1 in the
+  /// environment, what the dynamics compute there (placements, velocities, accelerations, Jacobians,
+  /// kinematic derivatives, CoM) is first overwritten with NaN, so a residual that reads what another
+  /// node (or this node's calc, from calcDiff) left there gives NaN and fails the FD tests.
+  pinocchio::Data& node_workspace() const;
 
  private:
   pinocchio::Model model_;
   std::string name_;
   bool floating_base_;
   double mass_;
+  std::size_t fingerprint_ = 0;
   std::uint64_t id_;  // unique per robot built in this process: the key of thread_data
 };
 

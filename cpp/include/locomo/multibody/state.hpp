@@ -15,6 +15,10 @@ class StateMultibody : public State {
 
   VectorXd zero() const override;  // (neutral configuration, 0)
   VectorXd rand() const override;  // random q within limits (base within ±1 m), v ~ U(−1, 1)
+  VectorXd rand(std::uint64_t seed) const override;  // the same distribution, seeded (q normalized)
+  bool compatible_with(const State& other) const override;  // the same robot model
+  std::string describe() const override;
+  void check_state(std::string_view name, const VecRef& x) const override;
   void integrate(const VecRef& x, const VecRef& dx, VecOut xout) const override;
   void diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const override;
   void Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const override;
