@@ -28,7 +28,10 @@ def _check_cpu(simd, flags):
 _check_cpu(SIMD, _cpu_flags())
 
 from . import _core  # noqa: E402
-from ._core import *  # noqa: F401,F403
+from . import _arguments  # noqa: E402
+
+_arguments.install(_core)  # clear TypeErrors naming the argument; lists accepted for arrays
+from ._core import *  # noqa: E402,F401,F403
 
 from . import limits, robots  # noqa: E402,F401  (locomo.robots.load, locomo.limits.state_limits)
 
