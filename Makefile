@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.deps-stamp
 
-.PHONY: demo test bench build clean mutation feasibility-models browser egl sim-table
+.PHONY: demo test bench build clean mutation feasibility-models browser egl sim-table fuzz test-asan
 
 $(STAMP): requirements.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -30,6 +30,15 @@ browser:
 
 bench: build
 	$(PY) bench/run_all.py
+
+# A long fuzz run of the whole Python API (tests/test_fuzz.py runs a bounded one): crashes 0, hangs 0.
+fuzz: build
+	FUZZ_EXAMPLES=$${FUZZ_EXAMPLES:-20000} FUZZ_SEEDS=$${FUZZ_SEEDS:-1,2,3,4} FUZZ_TIMEOUT=3600 \
+	  $(PY) -m pytest -q tests/test_fuzz.py
+
+# The test suite on an AddressSanitizer + UndefinedBehaviorSanitizer build of the extension (build/asan).
+test-asan: build
+	tools/asan.sh
 
 # Off-screen OpenGL (EGL, Mesa's software renderer) for the simulation GIFs (locomo simulate --gif).
 egl:

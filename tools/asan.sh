@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# `make test-asan`: the C++ extension built with AddressSanitizer + UndefinedBehaviorSanitizer in its own
+# folder (build/asan), and the test suite run on it (the main build and virtualenv stay untouched).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+OUT=$ROOT/build/asan
+PY=$ROOT/.venv/bin/python
+SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined"
+cmake -S "$ROOT" -B "$OUT/cmake" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DPython_EXECUTABLE="$PY" \
+  -DCMAKE_MAKE_PROGRAM="$ROOT/.venv/bin/ninja" \
+  -DCMAKE_CXX_FLAGS="$SAN" -DCMAKE_C_FLAGS="$SAN" \
+  -DCMAKE_SHARED_LINKER_FLAGS="-fsanitize=address,undefined" -DCMAKE_MODULE_LINKER_FLAGS="-fsanitize=address,undefined" >/dev/null
+cmake --build "$OUT/cmake" --target _core
+# the package: the Python sources plus the sanitized extension
+rm -rf "$OUT/pkg" && mkdir -p "$OUT/pkg"
+cp -r "$ROOT/python/locomo" "$OUT/pkg/locomo"
+cp "$OUT"/cmake/_core*.so "$OUT/cmake/_build_config.py" "$OUT/pkg/locomo/"
+# an interpreter that sees the main virtualenv's packages but not its editable locomo (a path listed in a
+# .pth file is added without running that folder's own .pth files)
+if [ ! -x "$OUT/venv/bin/python" ]; then
+  "$PY" -c 'import sys; print(getattr(sys, "_base_executable", sys.executable))' | xargs -I{} {} -m venv --without-pip "$OUT/venv"
+fi
+SITE=$("$PY" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+OWN=$("$OUT/venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+VER=$("$PY" -c 'import sys; print(f"python{sys.version_info[0]}.{sys.version_info[1]}")')
+printf '%s\n%s\n' "$SITE" "$SITE/cmeel.prefix/lib/$VER/site-packages" > "$OWN/zz_main_packages.pth"
+RUNTIME="$(gcc -print-file-name=libasan.so):$(gcc -print-file-name=libubsan.so)"
+# leaks are not checked (the interpreter keeps its objects at exit); the allocation-counter tests preload
+# their own library, which the sanitizer runtime must precede: they run in the normal build only
+cd "$OUT/pkg"
+env ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_init_order=1 \
+    UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 LD_PRELOAD="$RUNTIME" PYTHONPATH="$OUT/pkg" \
+    FUZZ_EXAMPLES="${FUZZ_EXAMPLES:-300}" \
+    "$OUT/venv/bin/python" -m pytest -q -p no:cacheprovider --rootdir "$ROOT" -c "$ROOT/pyproject.toml" \
+    --deselect "$ROOT/tests/test_no_allocation.py" --ignore "$ROOT/tests/test_viz.py" "$@" "$ROOT/tests"
