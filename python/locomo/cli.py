@@ -17,6 +17,7 @@ COMMANDS = {
     "list": ("locomo.cli", "list the scenarios"),
     "solve": ("locomo.cli", "solve a scenario and save the result"),
     "simulate": ("locomo.sim.command", "execute a plan in MuJoCo (open-loop, PD, Riccati or MPC)"),
+    "feasibility": ("locomo.feasibility.cli", "learn or show the CoM kinematic-feasibility models"),
     "view": ("locomo.viz.cli_view", "a result as a 3D animation in the browser (self-contained HTML)"),
     "plot": ("locomo.viz.cli_plot", "a result's figures as PNG files"),
 }

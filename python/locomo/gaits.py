@@ -223,16 +223,17 @@ class QuadrupedGait(GaitBuilder):
         feet0 = self.foot_positions(x0)
         com = np.mean(list(feet0.values()), axis=0)
         com[2] = self.com(x0)[2]
-        double_support = [self.support_node(dt, self.feet) for _ in range(support_knots)]
         nodes = []
         for groups, half in ((first, half_first), (second, False)):
-            nodes += double_support
+            # every node its own model objects (Crocoddyl's example reuses them): a reference set on one
+            # node (MPC, ADMM) never changes another
+            nodes += [self.support_node(dt, self.feet) for _ in range(support_knots)]
             for group in groups:
                 support = [f for f in self.feet if f not in group]
                 swing_start = {f: feet0[f] for f in group}  # updated in place by each step
                 nodes += self.footstep(com, swing_start, 0.5 * step_length if half else step_length, step_height,
                                        dt, step_knots, support)
-        nodes.append(double_support[0])
+        nodes.append(self.support_node(dt, self.feet))
         return nodes
 
 
@@ -284,11 +285,10 @@ class BipedGait(GaitBuilder):
         feet0 = self.foot_positions(x0)
         com = (feet0[self.right] + feet0[self.left]) / 2
         com[2] = self.com(x0)[2]
-        double_support = [self.support_node(dt, self.feet) for _ in range(support_knots)]
-        nodes = list(double_support)
+        nodes = [self.support_node(dt, self.feet) for _ in range(support_knots)]
         nodes += self.footstep(com, {self.right: feet0[self.right]}, 0.5 * step_length, step_height, dt, step_knots,
                                [self.left])
-        nodes += double_support
+        nodes += [self.support_node(dt, self.feet) for _ in range(support_knots)]  # own models per node
         nodes += self.footstep(com, {self.left: feet0[self.left]}, step_length, step_height, dt, step_knots,
                                [self.right])
         return nodes
