@@ -7,7 +7,8 @@ and / effort limit, minimum friction margin (μ f_z − ‖f_t‖) / m g, landin
 clearance, unwrapped turn and orientation error, angular momentum drift in flight (the plan, and the
 plan's torques re-simulated by RK4 at dt / 50), and how far that re-simulated flight ends from the plan.
 Strides: peak normal force and knee torque, arms free vs locked.
-The astronaut is also built in Crocoddyl: same cost at the same trajectory, time per iteration.
+The astronaut is also built in Crocoddyl (without its angular-momentum term, which Crocoddyl's free
+dynamics can't evaluate): same cost at the same trajectory, time per iteration.
 
 Usage: python bench/maneuvers.py [--only name,name] [--no-crocoddyl] [--out FILE.json]
 """
@@ -65,7 +66,7 @@ def fmt(v, spec=".3g"):
 def table(rows):
     head = ("| maneuver | nodes | converged | iterations | time (s) | peak τ (N m) | τ / limit | friction margin "
             "| landing err (mm) | clearance (cm) | turned (°) | orient. err (°) | L drift plan | L drift RK4 "
-            "| re-sim orient. (°) |")
+            "| Σ local orient. err (°) |")
     lines = [head, "|" + "---|" * 15]
     for r in rows:
         landing = r.get("landing_error", r.get("footstep_error"))
@@ -76,7 +77,7 @@ def table(rows):
             fmt(r.get("min_friction_margin")), fmt(None if landing is None else 1e3 * landing),
             fmt(None if "box_clearance" not in r else 100 * r["box_clearance"]), fmt(r.get("turned_deg"), ".1f"),
             fmt(r.get("rotation_error_deg")), fmt(r.get("flight_angular_momentum_plan_drift")),
-            fmt(r.get("flight_angular_momentum_rollout_drift")), fmt(r.get("flight_rollout_orientation_error_deg"))]) +
+            fmt(r.get("flight_angular_momentum_rollout_drift")), fmt(r.get("flight_local_orientation_error_deg"))]) +
             " |")
     strides = {r["name"]: r for r in rows if r["name"].startswith("talos_stride")}
     if strides:
@@ -91,7 +92,7 @@ def table(rows):
 
 
 # ------------------------------------------------------------------------------ Crocoddyl's astronaut
-def crocoddyl_astronaut(maneuver):
+def crocoddyl_astronaut(maneuver, momentum_weight=M.TALOS_ASTRONAUT_WEIGHTS["momentum"]):
     """The astronaut's final problem built term by term in Crocoddyl (same robot files and rotor
     parameters through example-robot-data, same weights, bounds, references)."""
     import crocoddyl
@@ -128,9 +129,10 @@ def crocoddyl_astronaut(maneuver):
         costs.addCost("stateReg", crocoddyl.CostModelResidual(
             state, crocoddyl.ActivationModelWeightedQuad(weights), crocoddyl.ResidualModelState(state, ref, nu)),
             1e-1 * (1e4 if terminal else 1.0))
-        costs.addCost("angularMomentum", crocoddyl.CostModelResidual(
-            state, crocoddyl.ActivationModelWeightedQuad(np.array([0.0, 0, 0, 1, 1, 1])),
-            crocoddyl.ResidualModelCentroidalMomentum(state, np.zeros(6), nu)), M.TALOS_ASTRONAUT_WEIGHTS["momentum"])
+        if momentum_weight > 0:  # (Crocoddyl's free dynamics don't compute h_g: this term reads 0 there)
+            costs.addCost("angularMomentum", crocoddyl.CostModelResidual(
+                state, crocoddyl.ActivationModelWeightedQuad(np.array([0.0, 0, 0, 1, 1, 1])),
+                crocoddyl.ResidualModelCentroidalMomentum(state, np.zeros(6), nu)), momentum_weight)
         costs.addCost("stateBounds", crocoddyl.CostModelResidual(
             state, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lb_c, ub_c)),
             crocoddyl.ResidualModelState(state, state.zero(), nu)), 1e3)
@@ -148,33 +150,31 @@ def crocoddyl_astronaut(maneuver):
     return crocoddyl, problem
 
 
-def compare_astronaut(maneuver, solver, repeats=1):
-    """Same cost at the same trajectory; time per iteration of both FDDPs from the same warm start
-    (the last continuation stage's solution), the same number of iterations."""
-    crocoddyl, problem = crocoddyl_astronaut(maneuver)
+def compare_astronaut(maneuver, solver, iterations=20):
+    """The astronaut's final problem without the angular-momentum term (Crocoddyl's free dynamics
+    leave the centroidal momentum uncomputed: its residual reads 0 there), in both libraries: the cost
+    at the solved trajectory, and the time per iteration of both FDDPs from the trivial warm start
+    (x0, zero torques), the same number of iterations, one thread each."""
+    crocoddyl, problem = crocoddyl_astronaut(maneuver, momentum_weight=0.0)
+    ours_problem = M.astronaut("talos", **M.TALOS_ASTRONAUT, momentum_weight=0.0).problem
+    ours_problem.nthreads = 1
     xs, us = [np.asarray(x) for x in solver.xs], [np.asarray(u) for u in solver.us]
-    ours_cost = maneuver.problem.calc(xs, us)
+    ours_cost = ours_problem.calc(xs, us)
     theirs_cost = problem.calc(xs, us)
-    # warm start: the previous stage's solution (re-solved here)
-    warm_xs, warm_us = maneuver.init_xs, maneuver.init_us
-    for stage in maneuver.stages:
-        s = locomo.SolverFDDP(stage)
-        s.solve(warm_xs, warm_us, maneuver.max_iter)
-        warm_xs, warm_us = list(s.xs), list(s.us)
-    iters = 20
-    ours = locomo.SolverFDDP(maneuver.problem)
+    x0s, u0s = list(maneuver.init_xs), list(maneuver.init_us)
+    ours = locomo.SolverFDDP(ours_problem)
     t0 = time.perf_counter()
-    ours.solve(warm_xs, warm_us, iters)
+    ours.solve(x0s, u0s, iterations)
     t_ours = (time.perf_counter() - t0) / max(ours.iter, 1)
     theirs = crocoddyl.SolverFDDP(problem)
     t0 = time.perf_counter()
-    theirs.solve([np.asarray(x) for x in warm_xs], [np.asarray(u) for u in warm_us], iters, False)
+    theirs.solve(x0s, u0s, iterations, False)
     t_theirs = (time.perf_counter() - t0) / max(theirs.iter, 1)
     return {"cost_locomo": ours_cost, "cost_crocoddyl": theirs_cost,
             "cost_relative_difference": abs(ours_cost - theirs_cost) / abs(theirs_cost),
             "iterations": [ours.iter, theirs.iter], "ms_per_iteration_locomo": 1e3 * t_ours,
             "ms_per_iteration_crocoddyl": 1e3 * t_theirs, "ratio": t_ours / t_theirs,
-            "final_cost_after_iterations": [ours.cost, theirs.cost]}
+            "cost_after_iterations": [ours.cost, theirs.cost]}
 
 
 def main():
@@ -201,9 +201,9 @@ def main():
     print(table(rows))
     if comparison:
         c = comparison
-        print(f"\nastronaut vs Crocoddyl: cost at the same trajectory {c['cost_locomo']:.10g} vs "
+        print(f"\nastronaut without the momentum term, vs Crocoddyl: cost at the same trajectory {c['cost_locomo']:.10g} vs "
               f"{c['cost_crocoddyl']:.10g} (relative difference {c['cost_relative_difference']:.1e}); "
-              f"FDDP from the last stage's warm start, {c['iterations']} iterations: "
+              f"FDDP from x0 and zero torques, {c['iterations']} iterations, 1 thread: "
               f"{c['ms_per_iteration_locomo']:.1f} vs {c['ms_per_iteration_crocoddyl']:.1f} ms/iteration "
               f"(ratio {c['ratio']:.2f})")
     if args.out:

@@ -169,10 +169,8 @@ def test_solo12_backflip_turns_360_and_lands():
     assert abs(m["turned_deg"] + 360.0) < 3.0  # a back flip, not a 0° hop
     assert m["rotation_error_deg"] < 1.0
     assert m["landing_error"] < 0.01
-    assert m["flight_angular_momentum_rollout_drift"] < 1e-4
-    # Euler at this step is not accurate enough for a 15 rad/s spin: re-simulated, the flight ends
-    # tens of degrees away from the plan (RK4: < 10°, see docs/maneuvers.md)
-    assert m["flight_rollout_orientation_error_deg"] > 20.0
+    assert m["flight_angular_momentum_rollout_drift"] < 1e-6
+    assert m["flight_local_orientation_error_deg"] < 15.0
 
 
 @pytest.mark.parametrize("argument, value", [

@@ -662,20 +662,22 @@ def _flight_segments(nodes):
 
 def flight_momentum(maneuver, xs, us, substeps=50):
     """Angular momentum about the CoM in the flight phases, where it is conserved (uniform gravity
-    exerts no moment about the CoM).
+    exerts no moment about the CoM), and the plan's discretization error there.
 
-    - plan_drift: max ‖L_k − L_first‖ / scale over the plan's states (symplectic Euler at the plan's
-      time step: not a conserving integrator, so this is a discretization error, O(dt));
-    - rollout_drift: the same over the flight re-simulated from its first state with the plan's
-      torques held over each node, by RK4 at dt / substeps (the physics check of the dynamics).
+    For each flight node k, the exact flow from the plan's state x_k under its torque u_k (held over
+    the node) is integrated by RK4 at dt / substeps; then
+    - rollout_drift: max ‖L(flow_k) − L(x_k)‖ / scale (the physics check: the dynamics conserve L);
+    - plan_drift: max ‖L_k − L_first‖ / scale over the plan's states (the plan's integrator, e.g.
+      symplectic Euler, does not conserve L exactly: an O(dt) discretization error);
+    - local_orientation_error_deg: Σ_k of the angle between the plan's next base orientation and the
+      flow's (what the plan's rotation owes to its discretization, at most).
     scale = the largest ‖L‖ in the flight, or, if the motion carries none (the astronaut: L ≈ 0), the
     largest angular momentum the joints alone carry, ‖A_g[:, 6:] v_joints‖ (the base carries its
     opposite)."""
-    b = maneuver.builder
-    ev = _momentum_evaluator(b.state)
-    nv = b.robot.nv
     if not (isinstance(substeps, int) and substeps > 0):
         raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+    b = maneuver.builder
+    ev = _momentum_evaluator(b.state)
     fine = locomo.IntegratedActionModelRK4(
         locomo.DifferentialActionModelFreeFwdDynamics(b.state, b.actuation, locomo.CostSum(b.state, b.nu)),
         maneuver.dt / substeps)
@@ -693,20 +695,17 @@ def flight_momentum(maneuver, xs, us, substeps=50):
         scale = max(np.max(np.linalg.norm(L, axis=1)),
                     max(np.linalg.norm(joints_only(x)) for x in states), 1e-12)
         plan = max(plan, float(np.max(np.linalg.norm(L - L[0], axis=1)) / scale))
-        x = np.array(states[0])
-        Lr = [L[0]]
-        for k in seg:
+        for i, k in enumerate(seg):
+            x = np.array(states[i])
             for _ in range(substeps):
                 fine.calc(data, x, us[k])
                 x = np.array(data.xnext)
-            Lr.append(ev.calc(x).r[3:].copy())
-        rollout = max(rollout, float(np.max(np.linalg.norm(np.array(Lr) - L[0], axis=1)) / scale))
-        R_plan = _quaternion_matrix(np.asarray(states[-1])[3:7])
-        R_sim = _quaternion_matrix(x[3:7])
-        orientation = max(orientation, float(np.degrees(np.linalg.norm(_log3(R_plan.T @ R_sim)))))
-    # orientation: how far the re-simulated flight ends from the plan's (deg): the plan's discretization error
+            rollout = max(rollout, float(np.linalg.norm(ev.calc(x).r[3:] - L[i]) / scale))
+            R_plan = _quaternion_matrix(np.asarray(states[i + 1])[3:7])
+            R_flow = _quaternion_matrix(x[3:7])
+            orientation += float(np.degrees(np.linalg.norm(_log3(R_plan.T @ R_flow))))
     return {"flight_angular_momentum_plan_drift": plan, "flight_angular_momentum_rollout_drift": rollout,
-            "flight_rollout_orientation_error_deg": orientation}
+            "flight_local_orientation_error_deg": orientation}
 
 
 # ---------------------------------------------------------------------------------------- scenarios
