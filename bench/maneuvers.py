@@ -24,7 +24,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
-from common import machine  # noqa: E402
+from common import best_time, machine  # noqa: E402
 
 import locomo  # noqa: E402
 from locomo.scenarios import maneuvers as M  # noqa: E402
@@ -150,17 +150,23 @@ def crocoddyl_astronaut(maneuver, momentum_weight=M.TALOS_ASTRONAUT_WEIGHTS["mom
     return crocoddyl, problem
 
 
-def compare_astronaut(maneuver, solver, iterations=20):
+def compare_astronaut(maneuver, solver, iterations=5):
     """The astronaut's final problem without the angular-momentum term (Crocoddyl's free dynamics
     leave the centroidal momentum uncomputed: its residual reads 0 there), in both libraries: the cost
     at the solved trajectory, and the time per iteration of both FDDPs from the trivial warm start
     (x0, zero torques), the same number of iterations, one thread each."""
     crocoddyl, problem = crocoddyl_astronaut(maneuver, momentum_weight=0.0)
+    problem.nthreads = 1  # (its OpenMP threads, oversubscribed on a loaded machine, made iterations 10× slower)
     ours_problem = M.astronaut("talos", **M.TALOS_ASTRONAUT, momentum_weight=0.0).problem
     ours_problem.nthreads = 1
     xs, us = [np.asarray(x) for x in solver.xs], [np.asarray(u) for u in solver.us]
     ours_cost = ours_problem.calc(xs, us)
     theirs_cost = problem.calc(xs, us)
+    def derivatives(problem):
+        problem.calc(xs, us)
+        problem.calcDiff(xs, us)
+
+    t_derivatives = [best_time(lambda: derivatives(ours_problem), 3), best_time(lambda: derivatives(problem), 3)]
     x0s, u0s = list(maneuver.init_xs), list(maneuver.init_us)
     ours = locomo.SolverFDDP(ours_problem)
     t0 = time.perf_counter()
@@ -174,7 +180,8 @@ def compare_astronaut(maneuver, solver, iterations=20):
             "cost_relative_difference": abs(ours_cost - theirs_cost) / abs(theirs_cost),
             "iterations": [ours.iter, theirs.iter], "ms_per_iteration_locomo": 1e3 * t_ours,
             "ms_per_iteration_crocoddyl": 1e3 * t_theirs, "ratio": t_ours / t_theirs,
-            "cost_after_iterations": [ours.cost, theirs.cost]}
+            "cost_after_iterations": [ours.cost, theirs.cost],
+            "ms_calc_and_calc_diff": [1e3 * t for t in t_derivatives]}
 
 
 def main():
@@ -205,7 +212,8 @@ def main():
               f"{c['cost_crocoddyl']:.10g} (relative difference {c['cost_relative_difference']:.1e}); "
               f"FDDP from x0 and zero torques, {c['iterations']} iterations, 1 thread: "
               f"{c['ms_per_iteration_locomo']:.1f} vs {c['ms_per_iteration_crocoddyl']:.1f} ms/iteration "
-              f"(ratio {c['ratio']:.2f})")
+              f"(ratio {c['ratio']:.2f}); problem calc + calcDiff {c['ms_calc_and_calc_diff'][0]:.1f} vs "
+              f"{c['ms_calc_and_calc_diff'][1]:.1f} ms")
     if args.out:
         with open(args.out, "w") as f:
             json.dump({"rows": rows, "crocoddyl_astronaut": comparison}, f, indent=1, default=float)

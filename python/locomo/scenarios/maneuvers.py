@@ -45,17 +45,20 @@ class Maneuver:
     foot_half_length: float = 0.0
     base_frame: str = ""
     rotation_axis: int = 2  # world axis of yaw_target (0, 1, 2: x, y, z)
-    # continuation: problems solved before `problem`, each warm-starting the next (the first one from
-    # init_xs / init_us); empty for maneuvers solved directly
+    # continuation: builders (no argument) of the problems solved before `problem`, each warm-starting
+    # the next (the first one from init_xs / init_us); empty for maneuvers solved directly. Built one at
+    # a time: a 200-node Talos problem holds about 1 GB
     stages: list = field(default_factory=list)
 
     def scenario(self, verbose=True):
         """The final problem, warm-started by the continuation stages (solved here, if any)."""
         xs, us = self.init_xs, self.init_us
-        for i, stage in enumerate(self.stages):
+        for i, build in enumerate(self.stages):
+            stage = build()
             xs, us = _fit_warm_start(self, stage, xs, us)
             solver = locomo.SolverFDDP(stage)
             solver.solve(xs, us, self.max_iter)
+            del stage
             xs, us = list(solver.xs), list(solver.us)
             if verbose:
                 print(f"{self.name}: continuation stage {i + 1}/{len(self.stages) + 1}: {solver.status}, "
@@ -83,7 +86,8 @@ def solve_maneuver(maneuver, max_iter=None, callbacks=()):
 
     xs, us = maneuver.init_xs, maneuver.init_us
     log = []
-    for problem in maneuver.stages + [maneuver.problem]:
+    for build in maneuver.stages + [lambda: maneuver.problem]:
+        problem = build()
         xs, us = _fit_warm_start(maneuver, problem, xs, us)
         solver = locomo.SolverFDDP(problem)
         if callbacks:
@@ -371,11 +375,11 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
         return builder.problem(x0, nodes), touchdowns, flight_nodes
 
     total = np.radians(turn)
-    built = [nodes_for((i + 1) / stages) for i in range(stages)]
-    problem, touchdowns, flight_nodes = built[-1]
+    problem, touchdowns, flight_nodes = nodes_for(1.0)
+    stage_builders = [lambda f=(i + 1) / stages: nodes_for(f)[0] for i in range(stages - 1)]
     return Maneuver(name or f"{robot_name}_flip", builder, problem, [x0] * (problem.T + 1),
                     problem.quasi_static([x0] * problem.T), dt, 300, touchdowns, None, landing, flight_nodes,
-                    total, base_frame=base_frame, rotation_axis=1, stages=[b[0] for b in built[:-1]])
+                    total, base_frame=base_frame, rotation_axis=1, stages=stage_builders)
 
 
 TALOS_LEGS_FRONT_FLIP = dict(turn=360.0, jump_length=0.0, dt=0.02, ground_knots=25, flying_knots=30,
@@ -508,10 +512,10 @@ def astronaut(robot_name="talos", turn=360.0, duration=10.0, dt=0.05, stages=4, 
         return locomo.ShootingProblem(x0, nodes, node(total, 0.0, True))
 
     total = np.radians(turn)
-    problems = [problem(total * (i + 1) / stages) for i in range(stages)]
-    return Maneuver(name or f"{robot_name}_astronaut", body, problems[-1], [x0] * (knots + 1),
+    stage_builders = [lambda f=(i + 1) / stages: problem(total * f) for i in range(stages - 1)]
+    return Maneuver(name or f"{robot_name}_astronaut", body, problem(total), [x0] * (knots + 1),
                     [np.zeros(nu)] * knots, dt, 300, [], None, {}, list(range(knots)), total,
-                    base_frame=base_frame, rotation_axis=axis_index, stages=problems[:-1])
+                    base_frame=base_frame, rotation_axis=axis_index, stages=stage_builders)
 
 
 TALOS_ASTRONAUT = dict(turn=360.0, duration=10.0, dt=0.05, stages=4)
