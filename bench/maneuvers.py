@@ -10,7 +10,7 @@ Strides: peak normal force and knee torque, arms free vs locked.
 The astronaut is also built in Crocoddyl (without its angular-momentum term, which Crocoddyl's free
 dynamics can't evaluate): same cost at the same trajectory, time per iteration.
 
-Usage: python bench/maneuvers.py [--only name,name] [--no-crocoddyl] [--out FILE.json]
+Usage: python bench/maneuvers.py [--only name,name] [--no-crocoddyl] [--simulate] [--out FILE.json]
 """
 import argparse
 import datetime
@@ -184,11 +184,34 @@ def compare_astronaut(maneuver, solver, iterations=5):
             "ms_calc_and_calc_diff": [1e3 * t for t in t_derivatives]}
 
 
+def simulate(maneuver, solver, controller="riccati"):
+    """The plan executed in MuJoCo by locomo.sim (its Plan built here: locomo.sim's own entry points
+    know the legged scenarios only). Returns the simulation summary's scalars."""
+    from locomo.sim import plan as sim_plan
+    from locomo.sim import run as sim_run
+
+    feet = list(maneuver.builder.feet)
+    support, impulse, dts = [], [], []
+    for model in maneuver.problem.running_models:
+        sup, imp = sim_plan.node_support(model, feet)
+        support.append(sup)
+        impulse.append(imp)
+        dts.append(0.0 if imp else float(model.dt))
+    plan = sim_plan.Plan(maneuver.name, maneuver.builder.robot.name, maneuver.problem, solver,
+                         [np.array(x) for x in solver.xs], [np.array(u) for u in solver.us], feet, support,
+                         np.array(impulse), np.array(dts), np.concatenate([[0.0], np.cumsum(dts)]),
+                         maneuver.builder)
+    _, summary = sim_run.simulate(plan, controller)
+    return {k: summary[k] for k in ("fell", "fell_reason", "fell_time_s", "plan_duration_s", "final_base_error_m",
+                                    "max_torque_ratio", "plan_pulling_contacts") if k in summary}
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--only", default="")
     p.add_argument("--no-crocoddyl", action="store_true")
     p.add_argument("--out", default="")
+    p.add_argument("--simulate", action="store_true", help="also execute the contact maneuvers in MuJoCo (Riccati)")
     args = p.parse_args()
     todo = maneuvers()
     if args.only:
@@ -204,6 +227,10 @@ def main():
         print(f"{name}: {row['stages']} {row['time_s']:.1f} s", flush=True)
         if name == "talos_astronaut" and not args.no_crocoddyl:
             comparison = compare_astronaut(maneuver, solver)
+        if args.simulate and name != "talos_astronaut":
+            row["mujoco_riccati"] = simulate(maneuver, solver)
+            print(f"  MuJoCo (Riccati): {row['mujoco_riccati']}", flush=True)
+        del maneuver, solver
     print()
     print(table(rows))
     if comparison:
