@@ -50,7 +50,8 @@ find_package(OpenMP REQUIRED COMPONENTS CXX)
 
 # Core: only Eigen. Each source group is one translation unit (few TUs keep builds short).
 add_library(locomo_core STATIC cpp/src/core.cpp cpp/src/solvers.cpp)
-target_include_directories(locomo_core PUBLIC cpp/include)
+target_include_directories(locomo_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
+                                              $<INSTALL_INTERFACE:include>)
 target_link_libraries(locomo_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
 target_compile_definitions(locomo_core PUBLIC EIGEN_DONT_PARALLELIZE)
 if(LOCOMO_SIMD_USED STREQUAL "avx2")
@@ -65,6 +66,19 @@ add_library(locomo_multibody STATIC cpp/src/multibody_robot.cpp cpp/src/multibod
                                      cpp/src/multibody_residuals.cpp)
 target_link_libraries(locomo_multibody PUBLIC locomo_core pinocchio::pinocchio)
 target_compile_options(locomo_multibody PRIVATE -Wall -Wextra)
+
+# The C++ package (not part of the Python wheel): `cmake --install <build> --component cpp --prefix DIR`
+# installs the headers, the static libraries and a config for find_package(locomo), with the targets
+# locomo::core and locomo::multibody (tools/cpp_package.sh builds examples/cpp and tests/cpp on it).
+set_target_properties(locomo_core PROPERTIES EXPORT_NAME core)
+set_target_properties(locomo_multibody PROPERTIES EXPORT_NAME multibody)
+add_library(locomo::core ALIAS locomo_core)
+add_library(locomo::multibody ALIAS locomo_multibody)
+install(TARGETS locomo_core locomo_multibody EXPORT locomoTargets ARCHIVE DESTINATION lib COMPONENT cpp
+        EXCLUDE_FROM_ALL)
+install(DIRECTORY cpp/include/ DESTINATION include COMPONENT cpp EXCLUDE_FROM_ALL)
+install(EXPORT locomoTargets NAMESPACE locomo:: DESTINATION lib/cmake/locomo COMPONENT cpp EXCLUDE_FROM_ALL)
+install(FILES cmake/locomoConfig.cmake DESTINATION lib/cmake/locomo COMPONENT cpp EXCLUDE_FROM_ALL)
 
 nanobind_add_module(_core NB_STATIC bindings/module.cpp bindings/core.cpp bindings/multibody.cpp
                     bindings/multibody_dynamics.cpp bindings/multibody_residuals.cpp)

@@ -21,7 +21,9 @@ build: $(STAMP)
 demo: build
 	$(PY) -m locomo.demo
 
+# The C++ package first (install, the example and the C++ tests through find_package, ctest), then pytest.
 test: build browser egl
+	tools/cpp_package.sh
 	$(PY) -m pytest -q tests
 
 # The viewer's test loads its HTML in Debian's chromium (driven by playwright, which can't fetch a browser).
