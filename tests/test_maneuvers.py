@@ -175,7 +175,7 @@ def test_solo12_backflip_turns_360_and_lands():
 
 @pytest.mark.parametrize("argument, value", [
     ("turn", 0.0), ("turn", 1000.0), ("jump_length", float("nan")), ("dt", 0.0), ("flying_knots", 1),
-    ("stages", 0), ("integrator", "rk45"), ("rotation_weight", 0.0)])
+    ("stages", 0), ("integrator", "rk45"), ("rotation_weight", 0.0), ("joint_velocity_limit", -1.0)])
 def test_flip_bad_parameters(argument, value):
     with pytest.raises(ValueError, match=argument):
         M.flip("solo12", **{argument: value})

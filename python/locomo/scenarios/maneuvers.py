@@ -299,7 +299,8 @@ class _FlipBiped(_FreeOrientation, gaits.BipedGait):
 
 
 def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flying_knots=40, landed_knots=20,
-         rotation_weight=1e4, torque_weight=1e2, stages=4, integrator="euler", name=None):
+         rotation_weight=1e4, torque_weight=1e2, stages=4, integrator="euler", joint_velocity_limit=None,
+         name=None):
     """Take off on all feet, turn the base `turn` degrees about the world y axis in flight (> 0: a
     front flip, nose down first; < 0: a back flip), land on all feet `jump_length` ahead, settle.
 
@@ -307,6 +308,7 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
     unwrapped rotation; weight `rotation_weight`); the landing impulse pulls the feet onto their
     targets and the base upright; the landed nodes regularize the base orientation as the gaits do
     (the earlier nodes don't: the gaits' 500² would forbid the flip). Torques within the effort limits (barrier, `torque_weight`).
+    joint_velocity_limit (rad/s): a quadratic barrier on the joint velocities in the flight nodes.
     Continuation over `stages` problems: stage i < stages takes off and turns i/stages × turn over the
     flight, which ends the problem (no landing); the last is the whole maneuver. Each warm-starts the
     next (the nodes a stage lacks: x0 and the quasi-static torques); the first starts from x0
@@ -327,6 +329,8 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
         raise ValueError(f"integrator must be 'euler' or 'rk4', got {integrator!r}")
     rotation_weight = _check("rotation_weight", rotation_weight, 0.0, 1e9)
     torque_weight = _check("torque_weight", torque_weight, 0.0, 1e9, strict_low=False)
+    if joint_velocity_limit is not None:
+        joint_velocity_limit = _check("joint_velocity_limit", joint_velocity_limit, 0.0, 1e4)
     robot = load_robot(robot_name)
     biped = robot_name in robots.names() and robots.info(robot_name).kind == "biped"
     builder = (_FlipBiped if biped else _FlipQuadruped)(robot, integrator=integrator)
@@ -357,6 +361,12 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
                                                              rotation_y(fraction * total * k / flying_knots),
                                                              builder.nu),
                 rotation_weight)
+            if joint_velocity_limit is not None:
+                nv = robot.nv
+                lb = np.concatenate([np.full(nv + 6, -np.inf), np.full(nv - 6, -joint_velocity_limit)])
+                node.differential.costs.add(
+                    "jointVelocityLimit", locomo.ResidualState(builder.state, builder.state.zero(), builder.nu), 1e3,
+                    locomo.ActivationQuadraticBarrier(lb, -lb))
             flight_nodes.append(len(nodes))
             nodes.append(node)
         if fraction < 1:
