@@ -14,32 +14,28 @@ import numpy as np
 _INCOMPATIBLE = "incompatible function arguments"
 
 
-def _split_top_level(text):
-    parts, depth, start = [], 0, 0
-    for i, ch in enumerate(text):
-        if ch in "[(":
-            depth += 1
-        elif ch in "])":
-            depth -= 1
-        elif ch == "," and depth == 0:
-            parts.append(text[start:i].strip())
-            start = i + 1
-    if text[start:].strip():
-        parts.append(text[start:].strip())
-    return parts
-
-
-def _strip_default(text):
-    """(text without a top-level ' = default', whether there was one)."""
+def _top_level(text, char):
+    """Indices of `char` in text outside brackets and parentheses."""
     depth = 0
     for i, ch in enumerate(text):
         if ch in "[(":
             depth += 1
         elif ch in "])":
             depth -= 1
-        elif ch == "=" and depth == 0:
-            return text[:i].strip(), True
-    return text.strip(), False
+        elif ch == char and depth == 0:
+            yield i
+
+
+def _split_top_level(text):
+    cuts = [-1] + list(_top_level(text, ",")) + [len(text)]
+    parts = [text[a + 1:b].strip() for a, b in zip(cuts, cuts[1:])]
+    return [p for p in parts if p]
+
+
+def _strip_default(text):
+    """(text without a top-level ' = default', whether there was one)."""
+    i = next(_top_level(text, "="), None)
+    return (text.strip(), False) if i is None else (text[:i].strip(), True)
 
 
 def _parameters(signature):

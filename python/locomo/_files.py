@@ -1,5 +1,5 @@
-"""Atomic file writes for the JSON files of contact sequences and feasibility models: a temporary file
-in the target folder, flushed to disk, then renamed into place (a reader never sees half a file)."""
+"""Atomic file writes (results, HTML views, plots, contact sequences, feasibility models): a temporary
+file in the target folder, flushed to disk, then renamed into place (a reader never sees half a file)."""
 import json
 import os
 import tempfile
@@ -11,26 +11,38 @@ def _default_mode():
     return 0o666 & ~umask
 
 
-def atomic_write(path, write, binary=False, error=OSError, what="file"):
-    """Calls write(f) on a temporary file beside `path`, then renames it to `path`. Permissions are the
-    usual ones (0666 minus the umask, not mkstemp's 0600). OSError → `error` naming the path."""
+def write_temporary(path, write, binary=False):
+    """Calls write(f) on a new temporary file beside `path`, flushed to disk, with the usual permissions
+    (0666 minus the umask, not mkstemp's 0600); returns its name, for os.replace(name, path). OSError
+    propagates, the temporary file removed."""
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    tmp = None
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp",
+                               dir=os.path.dirname(os.path.abspath(path)))
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
-        with os.fdopen(fd, "wb" if binary else "w") as f:
+        with os.fdopen(fd, "wb") if binary else os.fdopen(fd, "w", encoding="utf-8") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())
         os.chmod(tmp, _default_mode())
-        os.replace(tmp, path)
-        tmp = None
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    return tmp
+
+
+def atomic_write(path, write, binary=False, error=OSError, what="file"):
+    """Calls write(f) on a temporary file beside `path`, then renames it to `path`. OSError → `error`
+    naming the path."""
+    path = os.fspath(path)
+    try:
+        tmp = write_temporary(path, write, binary)
+        try:
+            os.replace(tmp, path)
+        except BaseException:
+            os.unlink(tmp)
+            raise
     except OSError as e:
         raise error(f"can't write the {what} to '{path}': {e.strerror or e}") from e
-    finally:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 

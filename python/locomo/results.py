@@ -8,10 +8,11 @@ the npz's run id).
 """
 import json
 import os
-import tempfile
 import uuid
 
 import numpy as np
+
+from ._files import write_temporary
 
 
 class ResultsError(ValueError):
@@ -72,27 +73,18 @@ def save(directory, name, arrays, summary):
     summary = dict(summary, run_id=run_id, arrays=sorted(plain))
     npz_path = os.path.join(directory, f"{name}.npz")
     json_path = os.path.join(directory, f"{name}.json")
-    tmp_npz = tmp_json = None
-    try:
-        fd, tmp_npz = tempfile.mkstemp(prefix=f".{name}.", suffix=".npz.tmp", dir=directory)
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **plain)
-            f.flush()
-            os.fsync(f.fileno())
-        fd, tmp_json = tempfile.mkstemp(prefix=f".{name}.", suffix=".json.tmp", dir=directory)
-        with os.fdopen(fd, "w") as f:
-            json.dump(summary, f, indent=2, allow_nan=True)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp_npz, npz_path)
-        tmp_npz = None
-        os.replace(tmp_json, json_path)
-        tmp_json = None
+    temporary = []
+    try:  # both files written before either is renamed into place
+        temporary.append(write_temporary(npz_path, lambda f: np.savez(f, **plain), binary=True))
+        temporary.append(write_temporary(json_path, lambda f: json.dump(summary, f, indent=2, allow_nan=True)))
+        os.replace(temporary[0], npz_path)
+        os.replace(temporary[1], json_path)
+        temporary.clear()
     except OSError as e:
         raise ResultsError(f"can't write results to '{directory}': {e.strerror or e}") from e
     finally:
-        for tmp in (tmp_npz, tmp_json):
-            if tmp is not None and os.path.exists(tmp):
+        for tmp in temporary:
+            if os.path.exists(tmp):
                 os.unlink(tmp)
     return npz_path, json_path
 

@@ -18,6 +18,7 @@ import tempfile
 
 import numpy as np
 
+from locomo._files import atomic_write
 from locomo.results import ResultsError
 
 MAX_TRIANGLES = 3000   # per robot mesh, after decimation
@@ -506,16 +507,4 @@ def write_html(motion, path):
     directory = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(directory):
         raise ResultsError(f"'{directory}' is not a folder (for the HTML file '{path}')")
-    tmp = None
-    try:
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".view.", suffix=".html.tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(document)
-        os.replace(tmp, path)
-        tmp = None
-    except OSError as e:
-        raise ResultsError(f"can't write '{path}': {e.strerror or e}") from e
-    finally:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    return atomic_write(path, lambda f: f.write(document), error=ResultsError, what="HTML view")
