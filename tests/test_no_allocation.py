@@ -90,3 +90,28 @@ def test_legged_solve_does_not_allocate(name, threads):
     assert out.returncode == 0, out.stderr
     count = int(out.stdout.strip().splitlines()[-1])
     assert count == 0, f"{count} heap allocations during solve()"
+
+
+@pytest.mark.skipif(not os.path.exists(COUNTER), reason="allocation counter library not built")
+@pytest.mark.parametrize("threads", [1, 2])
+def test_receding_horizon_does_not_allocate(threads):
+    """100 MPC-style steps: circular_append of the next model of a cycle (node 0's data is reused), the
+    shifted warm start, x0 set, a 3-iteration solve: no heap allocation."""
+    script = textwrap.dedent(
+        """
+        import numpy as np, locomo
+        cp = locomo.DifferentialActionModelCartpole.with_default_costs(np.array([0.0, np.pi, 0.0, 0.0]), False)
+        cycle = [locomo.IntegratedActionModelRK4(cp, 0.03) for _ in range(3)]
+        p = locomo.ShootingProblem(np.zeros(4), cycle * 20, cycle[0])
+        p.nthreads = {threads}
+        s = locomo.SolverFDDP(p)
+        s.solve(max_iter=30)
+        s._count_receding_horizon_allocations(cycle, 3, 3)  # set-up: sizes settle
+        print(s._count_receding_horizon_allocations(cycle, 100, 3))
+        """
+    ).format(threads=threads)
+    env = dict(os.environ, LD_PRELOAD=COUNTER)
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    count = int(out.stdout.strip().splitlines()[-1])
+    assert count == 0, f"{count} heap allocations over 100 receding-horizon steps"
