@@ -11,7 +11,7 @@ cmake -S "$ROOT" -B "$OUT/cmake" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DPy
   -DCMAKE_MAKE_PROGRAM="$ROOT/.venv/bin/ninja" \
   -DCMAKE_CXX_FLAGS="$SAN" -DCMAKE_C_FLAGS="$SAN" \
   -DCMAKE_SHARED_LINKER_FLAGS="-fsanitize=address,undefined" -DCMAKE_MODULE_LINKER_FLAGS="-fsanitize=address,undefined" >/dev/null
-cmake --build "$OUT/cmake" --target _core
+cmake --build "$OUT/cmake" --target _core -j 2  # each sanitized TU takes 2-3 GB to compile
 # the package: the Python sources plus the sanitized extension
 rm -rf "$OUT/pkg" && mkdir -p "$OUT/pkg"
 cp -r "$ROOT/python/locomo" "$OUT/pkg/locomo"
