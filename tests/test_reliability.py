@@ -158,17 +158,20 @@ def test_two_problems_solve_in_two_python_threads_like_serial():
         t.start()
     for t in threads:
         t.join(timeout=120)
-    assert [s.cost for s in solvers] == pytest.approx(serial, rel=1e-9)
+    # two solves of one problem agree to ~1e-9 after unconverged iterations (alignment-dependent
+    # vectorization), a data race by far more
+    assert [s.cost for s in solvers] == pytest.approx(serial, rel=1e-7)
 
 
 def test_one_problem_is_solved_by_one_thread_at_a_time():
-    p = cartpole_problem(T=400)
+    p = cartpole_problem(T=3000)
     first, second = locomo.SolverFDDP(p), locomo.SolverFDDP(p)
     first.th_stop = 0.0  # keeps it busy for its whole budget
     errors = []
     runner = threading.Thread(target=first.solve, kwargs=dict(max_iter=300))
     runner.start()
     time.sleep(0.05)
+    assert runner.is_alive()
     while runner.is_alive() and not errors:
         for attempt in (lambda: second.solve(max_iter=5), lambda: setattr(p, "x0", np.ones(4)),
                         lambda: p.calc([np.zeros(4)] * (p.T + 1), [np.zeros(1)] * p.T),
