@@ -372,3 +372,14 @@ def test_derivatives_hold_with_a_poisoned_workspace():
                          capture_output=True, text=True, env=env, timeout=600)
     assert out.returncode == 0, out.stdout[-3000:]
     assert " passed" in out.stdout.splitlines()[-1]
+
+
+def test_nan_in_model_matrices_is_refused():
+    A = np.eye(2)
+    A[0, 1] = np.nan
+    with pytest.raises(ValueError, match="A contains NaN or inf"):
+        locomo.ActionModelLQR(A, np.eye(2), np.eye(2), np.eye(2), np.zeros((2, 2)), np.zeros(2), np.zeros(2),
+                              np.zeros(2))
+    state = locomo.StateMultibody(robots.load("anymal"))
+    with pytest.raises(ValueError, match="actuation selection contains NaN or inf"):
+        locomo.Actuation(state, np.full((18, 12), np.nan))

@@ -985,6 +985,9 @@ ActionModelLQR::ActionModelLQR(const MatRef& A, const MatRef& B, const MatRef& Q
     : ActionModel(std::make_shared<StateVector>(int(A.rows())), int(B.cols())), A_(A), B_(B), Q_(Q), R_(R), N_(N),
       f_(f), q_(q), r_(r) {
   const long nx = A.rows(), nu = B.cols();
+  for (const auto& [name, M] : {std::pair<const char*, const MatRef*>{"A", &A}, {"B", &B}, {"Q", &Q}, {"R", &R}, {"N", &N}})
+    check_finite(name, *M);
+  check_finite("f", f), check_finite("q", q), check_finite("r", r);
   check_size("A columns", A.cols(), nx);
   check_size("B rows", B.rows(), nx);
   check_size("Q rows", Q.rows(), nx);

@@ -400,6 +400,7 @@ Actuation::Actuation(std::shared_ptr<StateMultibody> state, const MatRef& select
     : state_(std::move(state)), S_(selection) {
   if (!state_) throw std::invalid_argument("Actuation: state is null");
   check_size("actuation selection rows", selection.rows(), state_->nv());
+  check_finite("actuation selection", selection);
   const long nu = selection.cols(), nv = selection.rows();
   selects_last_joints_ = nu <= nv && selection.topRows(nv - nu).isZero(0.) &&
                          selection.bottomRows(nu).isIdentity(0.);
