@@ -383,3 +383,24 @@ def test_nan_in_model_matrices_is_refused():
     state = locomo.StateMultibody(robots.load("anymal"))
     with pytest.raises(ValueError, match="actuation selection contains NaN or inf"):
         locomo.Actuation(state, np.full((18, 12), np.nan))
+
+
+def test_type_errors_name_the_argument():
+    m = locomo.ActionModelUnicycle()
+    d = m.createData()
+    m.calc(d, [0, 0, 0], [0, 0])  # lists of numbers are arrays
+    with pytest.raises(TypeError, match=r"calc\(\): argument 'x' must be a 1-D float array, got None"):
+        m.calc(d, None, np.zeros(2))
+    with pytest.raises(TypeError, match=r"argument 'x' must be a 1-D float array, got a 2-D float64 array of shape \(3, 1\)"):
+        m.calc(d, np.zeros((3, 1)), np.zeros(2))
+    # constructors too: lists accepted, implicit conversions kept (int for a float), clear errors
+    p = locomo.ShootingProblem([0, 0, 0], [m] * 3, m)
+    np.testing.assert_array_equal(p.x0, np.zeros(3))
+    cp = locomo.DifferentialActionModelCartpole.with_default_costs(np.zeros(4), False)
+    assert locomo.IntegratedActionModelEuler(cp, 1).dt == 1.0
+    with pytest.raises(TypeError, match=r"ShootingProblem\(\): argument 'running_models' must be a list"):
+        locomo.ShootingProblem(np.zeros(3), m, m)
+    with pytest.raises(TypeError, match=r"ActionModelUnicycle\(\): argument 'dt' must be a number, got the string 'a'"):
+        locomo.ActionModelUnicycle("a")
+    with pytest.raises(TypeError, match=r"argument 'init_xs' must be a list of 1-D float arrays"):
+        locomo.SolverFDDP(p).solve("xs", [], 1)

@@ -193,7 +193,7 @@ def _fits(annotation, value):
     return True
 
 
-def _explanation(qualname, fn, args, kwargs):
+def _explanation(qualname, fn, args, kwargs, has_self=None):
     lines = []
     for signature in _signatures(fn):
         params = _parameters(signature)
@@ -210,7 +210,7 @@ def _explanation(qualname, fn, args, kwargs):
                 lines.append(f"{what} must be {_expected(annotation)}, got {_described(bound[name])}")
                 break
     if not lines:
-        n = len(args) - (1 if "." in qualname else 0)
+        n = len(args) - (1 if (has_self if has_self is not None else "." in qualname) else 0)
         return f"{qualname}(): no signature takes these {n} argument(s); see help(locomo.{qualname})"
     return lines[0] if len(set(lines)) == 1 else "; or ".join(dict.fromkeys(lines))
 
@@ -239,21 +239,41 @@ def wrap(fn, qualname):
     return checked
 
 
+def constructor_call(cls, instance, args, kwargs):
+    """Called by the last __init__ overload of every class (bindings/module.cpp), which declines while
+    this runs: the constructors again with nanobind's implicit conversions, then once with lists of
+    numbers as arrays, else a TypeError naming the argument."""
+    init = cls.__init__
+    full = (instance,) + tuple(args)
+    try:
+        return init(*full, **kwargs)
+    except TypeError as error:
+        if _INCOMPATIBLE not in str(error):
+            raise
+    fixed = _coerced(init, full, kwargs)
+    if fixed is not None:
+        try:
+            return init(*fixed[0], **fixed[1])
+        except TypeError as error:
+            if _INCOMPATIBLE not in str(error):
+                raise
+    raise TypeError(_explanation(cls.__name__, init, full, kwargs, has_self=True)) from None
+
+
 def _is_nb_function(obj):
     return type(obj).__name__ in ("nb_func", "nb_method")
 
 
 def install(module):
     """Wraps the functions, methods, static methods and property setters of a nanobind module.
-    (Constructors can't be wrapped: nanobind calls them without looking __init__ up; their type errors
-    stay nanobind's, which list the accepted signatures.)"""
+    (Constructors are nanobind's own: their last overload calls constructor_call.)"""
     for name, obj in list(vars(module).items()):
         if _is_nb_function(obj):
             setattr(module, name, wrap(obj, name))
         elif isinstance(obj, type) and obj.__module__ == module.__name__:
             for attr, member in list(vars(obj).items()):
-                qualname = f"{name}.{attr}" if attr != "__init__" else name
-                if attr.startswith("__") and attr not in ("__init__", "__call__", "__getitem__", "__contains__"):
+                qualname = f"{name}.{attr}"
+                if attr.startswith("__") and attr not in ("__call__", "__getitem__", "__contains__"):
                     continue
                 if _is_nb_function(member):
                     setattr(obj, attr, wrap(member, qualname))

@@ -135,6 +135,8 @@ def callables(pool):
                 if (attr.startswith("_") and attr != "__init__") or attr in SKIP:
                     continue
                 fn = getattr(member, "__wrapped_nb__", None) or getattr(getattr(member, "__func__", None), "__wrapped_nb__", None)
+                if fn is None and attr == "__init__" and type(member).__name__ in ("nb_func", "nb_method"):
+                    fn = member  # constructors stay nanobind's (their last overload explains errors)
                 if fn is None and isinstance(member, property) and member.fset is not None:
                     out.append((f"{name}.{attr}=", obj, attr, "setter", member.fset))
                     continue
