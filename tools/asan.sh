@@ -7,7 +7,8 @@ ROOT=$PWD
 OUT=$ROOT/build/asan
 PY=$ROOT/.venv/bin/python
 SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined"
-cmake -S "$ROOT" -B "$OUT/cmake" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DPython_EXECUTABLE="$PY" \
+cmake -S "$ROOT" -B "$OUT/cmake" -G Ninja -DCMAKE_BUILD_TYPE=Sanitize -DCMAKE_CXX_FLAGS_SANITIZE="-O1" \
+  -DCMAKE_C_FLAGS_SANITIZE="-O1" -DPython_EXECUTABLE="$PY" \
   -DCMAKE_MAKE_PROGRAM="$ROOT/.venv/bin/ninja" \
   -DCMAKE_CXX_FLAGS="$SAN" -DCMAKE_C_FLAGS="$SAN" \
   -DCMAKE_SHARED_LINKER_FLAGS="-fsanitize=address,undefined" -DCMAKE_MODULE_LINKER_FLAGS="-fsanitize=address,undefined" >/dev/null
@@ -19,7 +20,8 @@ cp "$OUT"/cmake/_core*.so "$OUT/cmake/_build_config.py" "$OUT/pkg/locomo/"
 # an interpreter that sees the main virtualenv's packages but not its editable locomo (a path listed in a
 # .pth file is added without running that folder's own .pth files)
 if [ ! -x "$OUT/venv/bin/python" ]; then
-  "$PY" -c 'import sys; print(getattr(sys, "_base_executable", sys.executable))' | xargs -I{} {} -m venv --without-pip "$OUT/venv"
+  BASE=$("$PY" -c 'import sys; print(getattr(sys, "_base_executable", sys.executable))')
+  "$BASE" -m venv --without-pip "$OUT/venv"
 fi
 SITE=$("$PY" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
 OWN=$("$OUT/venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
