@@ -6,7 +6,8 @@ cd "$(dirname "$0")/.."
 ROOT=$PWD
 OUT=$ROOT/build/asan
 PY=$ROOT/.venv/bin/python
-SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined"
+# nonnull-attribute is left out: nanobind's Eigen caster memcpy's zero-size arrays from null (its header)
+SAN="-fsanitize=address,undefined -fno-sanitize=nonnull-attribute -fno-omit-frame-pointer -fno-sanitize-recover=undefined"
 cmake -S "$ROOT" -B "$OUT/cmake" -G Ninja -DCMAKE_BUILD_TYPE=Sanitize -DCMAKE_CXX_FLAGS_SANITIZE="-O1" \
   -DCMAKE_C_FLAGS_SANITIZE="-O1" -DPython_EXECUTABLE="$PY" \
   -DCMAKE_MAKE_PROGRAM="$ROOT/.venv/bin/ninja" \
@@ -29,10 +30,12 @@ VER=$("$PY" -c 'import sys; print(f"python{sys.version_info[0]}.{sys.version_inf
 printf '%s\n%s\n' "$SITE" "$SITE/cmeel.prefix/lib/$VER/site-packages" > "$OWN/zz_main_packages.pth"
 RUNTIME="$(gcc -print-file-name=libasan.so):$(gcc -print-file-name=libubsan.so)"
 # leaks are not checked (the interpreter keeps its objects at exit); the allocation-counter tests preload
-# their own library, which the sanitizer runtime must precede: they run in the normal build only
+# their own library, which the sanitizer runtime must precede, and the huge-page tests (ASan's allocator
+# does not use the brk heap) run in the normal build only
 cd "$OUT/pkg"
 env ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_init_order=1 \
     UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 LD_PRELOAD="$RUNTIME" PYTHONPATH="$OUT/pkg" \
     FUZZ_EXAMPLES="${FUZZ_EXAMPLES:-300}" \
     "$OUT/venv/bin/python" -m pytest -q -p no:cacheprovider --rootdir "$ROOT" -c "$ROOT/pyproject.toml" \
-    --deselect "$ROOT/tests/test_no_allocation.py" --ignore "$ROOT/tests/test_viz.py" "$@" "$ROOT/tests"
+    --deselect "$ROOT/tests/test_no_allocation.py" --deselect "$ROOT/tests/test_memory.py" \
+    --ignore "$ROOT/tests/test_viz.py" "$@" "$ROOT/tests"
