@@ -215,21 +215,27 @@ def _explanation(qualname, fn, args, kwargs, has_self=None):
     return lines[0] if len(set(lines)) == 1 else "; or ".join(dict.fromkeys(lines))
 
 
-def wrap(fn, qualname):
-    def checked(*args, **kwargs):
+def _call_explained(fn, qualname, args, kwargs, has_self=None):
+    """fn(*args, **kwargs); if nanobind refuses the arguments, once more with lists of numbers as arrays,
+    else a TypeError naming the argument."""
+    try:
+        return fn(*args, **kwargs)
+    except TypeError as error:
+        if _INCOMPATIBLE not in str(error):
+            raise
+    fixed = _coerced(fn, args, kwargs)
+    if fixed is not None:
         try:
-            return fn(*args, **kwargs)
+            return fn(*fixed[0], **fixed[1])
         except TypeError as error:
             if _INCOMPATIBLE not in str(error):
                 raise
-        fixed = _coerced(fn, args, kwargs)
-        if fixed is not None:
-            try:
-                return fn(*fixed[0], **fixed[1])
-            except TypeError as error:
-                if _INCOMPATIBLE not in str(error):
-                    raise
-        raise TypeError(_explanation(qualname, fn, args, kwargs)) from None
+    raise TypeError(_explanation(qualname, fn, args, kwargs, has_self)) from None
+
+
+def wrap(fn, qualname):
+    def checked(*args, **kwargs):
+        return _call_explained(fn, qualname, args, kwargs)
 
     checked.__name__ = qualname.split(".")[-1].rstrip(" =")
     checked.__qualname__ = qualname
@@ -243,21 +249,7 @@ def constructor_call(cls, instance, args, kwargs):
     """Called by the last __init__ overload of every class (bindings/module.cpp), which declines while
     this runs: the constructors again with nanobind's implicit conversions, then once with lists of
     numbers as arrays, else a TypeError naming the argument."""
-    init = cls.__init__
-    full = (instance,) + tuple(args)
-    try:
-        return init(*full, **kwargs)
-    except TypeError as error:
-        if _INCOMPATIBLE not in str(error):
-            raise
-    fixed = _coerced(init, full, kwargs)
-    if fixed is not None:
-        try:
-            return init(*fixed[0], **fixed[1])
-        except TypeError as error:
-            if _INCOMPATIBLE not in str(error):
-                raise
-    raise TypeError(_explanation(cls.__name__, init, full, kwargs, has_self=True)) from None
+    return _call_explained(cls.__init__, cls.__name__, (instance,) + tuple(args), kwargs, has_self=True)
 
 
 def _is_nb_function(obj):
