@@ -35,7 +35,10 @@ void bind_multibody(nb::module_& m) {
       .def("reduced", &Robot::reduced, "locked_joints"_a, "reference_q"_a, "name"_a = "",
            "The robot with these joints locked at reference_q (their inertia lumped into the parents)")
       .def("without_subtrees", &Robot::without_subtrees, "subtree_roots"_a, "append_frame_inertias"_a = false,
-           "name"_a = "", "The robot without these joints and everything they support (their mass dropped)");
+           "name"_a = "", "The robot without these joints and everything they support (their mass dropped)")
+      .def("with_gravity", &Robot::with_gravity, "gravity"_a, "name"_a = "",
+           "The same robot under another gravity vector (world frame, m/s²), e.g. [0, 0, 0]")
+      .def_prop_ro("gravity", &Robot::gravity);
   m.def("closest_names", &closest_names, "name"_a, "candidates"_a, "count"_a = 5);
 
   nb::class_<StateMultibody, State>(m, "StateMultibody")

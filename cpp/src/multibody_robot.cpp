@@ -226,6 +226,13 @@ std::shared_ptr<Robot> Robot::without_subtrees(const std::vector<std::string>& s
   return std::make_shared<Robot>(std::move(out), name.empty() ? name_ : name);
 }
 
+std::shared_ptr<Robot> Robot::with_gravity(const VecRef& gravity, const std::string& name) const {
+  check_vector("gravity", gravity, 3);
+  pinocchio::Model out = model_;
+  out.gravity.linear(gravity);
+  return std::make_shared<Robot>(std::move(out), name.empty() ? name_ : name);
+}
+
 std::vector<std::string> Robot::joint_names() const {
   return std::vector<std::string>(model_.names.begin() + 1, model_.names.end());
 }

@@ -30,6 +30,9 @@ class Robot {
   /// small links twice); set it to reproduce that model exactly.
   std::shared_ptr<Robot> without_subtrees(const std::vector<std::string>& subtree_roots,
                                           bool append_frame_inertias = false, const std::string& name = "") const;
+  /// The same robot under another gravity vector (world frame, m/s²), e.g. zero for a robot in orbit.
+  std::shared_ptr<Robot> with_gravity(const VecRef& gravity, const std::string& name = "") const;
+  Eigen::Vector3d gravity() const { return model_.gravity.linear(); }
 
   const pinocchio::Model& model() const { return model_; }
   const std::string& name() const { return name_; }
