@@ -49,7 +49,7 @@ find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 
 # Core: only Eigen. Each source group is one translation unit (few TUs keep builds short).
-add_library(locomo_core STATIC cpp/src/core.cpp cpp/src/solvers.cpp)
+add_library(locomo_core STATIC cpp/src/core.cpp cpp/src/constraint.cpp cpp/src/solvers.cpp cpp/src/solver_csqp.cpp)
 target_include_directories(locomo_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
                                               $<INSTALL_INTERFACE:include>)
 target_link_libraries(locomo_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)

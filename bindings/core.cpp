@@ -9,6 +9,7 @@
 #include "locomo/core/integrator.hpp"
 #include "locomo/core/models.hpp"
 #include "locomo/core/solvers.hpp"
+#include "locomo/core/csqp.hpp"
 
 #include "alloc_count.hpp"
 
@@ -185,6 +186,57 @@ void bind_core(nb::module_& m) {
       .def_prop_ro("state", &CostSum::state)
       .def("term_cost", &CostSum::term_cost, "data"_a, "name"_a);
 
+  // ------------------------------------------------------------ constraints
+  nb::class_<ConstraintSet>(m, "ConstraintSet")
+      .def_prop_ro("dim", &ConstraintSet::dim)
+      .def("project", [](const ConstraintSet& c, const VecRef& z) {
+        check_vector("z", z, c.dim());
+        VectorXd out(c.dim());
+        c.project(z, out);
+        return out;
+      }, "z"_a, "the Euclidean projection of z onto the set")
+      .def("distance", [](const ConstraintSet& c, const VecRef& z) {
+        check_vector("z", z, c.dim());
+        return c.distance(z);
+      }, "z"_a, "‖z − project(z)‖∞")
+      .def("__repr__", &ConstraintSet::describe);
+  nb::class_<BoxSet, ConstraintSet>(m, "BoxSet")
+      .def(nb::init<const VecRef&, const VecRef&>(), "lb"_a, "ub"_a, "lb ≤ r ≤ ub (±inf allowed; lb = ub: equality)")
+      .def_static("equality", &BoxSet::equality, "dim"_a, "r = 0")
+      .def_static("negative_orthant", &BoxSet::negative_orthant, "dim"_a, "r ≤ 0")
+      .def_prop_ro("lb", &BoxSet::lb)
+      .def_prop_ro("ub", &BoxSet::ub);
+  nb::class_<SecondOrderCone, ConstraintSet>(m, "SecondOrderCone")
+      .def(nb::init<int>(), "dim"_a, "‖(r₀ … r_{n−2})‖ ≤ r_{n−1}, e.g. the friction cone with r = (t₁ᵀf, t₂ᵀf, μ nᵀf)");
+  nb::class_<ConstraintTerm>(m, "ConstraintTerm")
+      .def_ro("name", &ConstraintTerm::name)
+      .def_ro("residual", &ConstraintTerm::residual)
+      .def_ro("set", &ConstraintTerm::set)
+      .def_ro("active", &ConstraintTerm::active)
+      .def_ro("row", &ConstraintTerm::row);
+  nb::class_<ConstraintStack>(m, "ConstraintStack")
+      .def(nb::init<std::shared_ptr<State>, int>(), "state"_a, "nu"_a)
+      .def("add", &ConstraintStack::add, "name"_a, "residual"_a, "set"_a, "active"_a = true,
+           "a hard constraint residual(x, u) ∈ set")
+      .def("set_active", &ConstraintStack::set_active, "name"_a, "active"_a)
+      .def("__contains__", &ConstraintStack::has)
+      .def("__getitem__", &ConstraintStack::get, nb::rv_policy::copy)
+      .def("__len__", [](const ConstraintStack& c) { return c.terms().size(); })
+      .def_prop_ro("names", &ConstraintStack::names)
+      .def_prop_ro("nc", &ConstraintStack::nc)
+      .def_prop_ro("nu", &ConstraintStack::nu)
+      .def_prop_ro("state", &ConstraintStack::state)
+      .def("project", [](const ConstraintStack& c, const VecRef& z) {
+        check_vector("z", z, c.nc());
+        VectorXd out(c.nc());
+        c.project(z, out);
+        return out;
+      }, "z"_a)
+      .def("violation", [](const ConstraintStack& c, const VecRef& values) {
+        check_vector("values", values, c.nc());
+        return c.violation(values);
+      }, "values"_a, "max over the active terms of ‖r − Π(r)‖∞");
+
   // ------------------------------------------------------------ action models
   nb::class_<ActionData>(m, "ActionData")
       .def_ro("xnext", &ActionData::xnext)
@@ -196,17 +248,42 @@ void bind_core(nb::module_& m) {
       .def_ro("Lxx", &ActionData::Lxx)
       .def_ro("Lxu", &ActionData::Lxu)
       .def_ro("Luu", &ActionData::Luu)
-      .def_ro("g", &ActionData::g)
-      .def_ro("h", &ActionData::h)
-      .def_ro("Gx", &ActionData::Gx)
-      .def_ro("Gu", &ActionData::Gu)
-      .def_ro("Hx", &ActionData::Hx)
-      .def_ro("Hu", &ActionData::Hu);
+      .def_ro("c", &ActionData::c, "constraint rows (after calc, see ActionModel.constraints)")
+      .def_ro("Cx", &ActionData::Cx)
+      .def_ro("Cu", &ActionData::Cu);
   nb::class_<ActionModel>(m, "ActionModel")
       .def_prop_ro("state", &ActionModel::state)
       .def_prop_ro("nu", &ActionModel::nu)
-      .def_prop_ro("ng", &ActionModel::ng)
-      .def_prop_ro("nh", &ActionModel::nh)
+      .def_prop_rw("constraints", [](const ActionModel& a) { return a.constraints(); }, &ActionModel::set_constraints,
+                   nb::for_setter(nb::arg("constraints").none()),
+                   "the node's hard constraints (a ConstraintStack, or None); SolverCSQP enforces them")
+      .def_prop_ro("nc", &ActionModel::nc, "number of constraint rows")
+      .def("calcConstraints", [](const ActionModel& a, ActionData& d, const VecRef& x, std::optional<VectorXd> u) {
+        check_data(a, d);
+        a.state()->check_state("x", x);
+        if (u) {
+          check_vector("u", *u, a.nu());
+          a.calc(d, x, *u);
+          a.calcConstraints(d, x, *u);
+        } else {
+          a.calc(d, x);
+          a.calcConstraints(d, x);
+        }
+      }, "data"_a, "x"_a, "u"_a = nb::none(), "calc, then the constraint rows into data.c")
+      .def("calcConstraintsDiff", [](const ActionModel& a, ActionData& d, const VecRef& x, std::optional<VectorXd> u) {
+        check_data(a, d);
+        a.state()->check_state("x", x);
+        if (u) {
+          check_vector("u", *u, a.nu());
+          a.calc(d, x, *u);
+          a.calcDiff(d, x, *u);
+          a.calcConstraintsDiff(d, x, *u);
+        } else {
+          a.calc(d, x);
+          a.calcDiff(d, x);
+          a.calcConstraintsDiff(d, x);
+        }
+      }, "data"_a, "x"_a, "u"_a = nb::none(), "calc and calcDiff, then the constraint Jacobians into data.Cx, data.Cu")
       .def_prop_ro("nonnegative_cost", &ActionModel::nonnegative_cost,
                    "the node's cost is ≥ 0 everywhere (lets the line search stop a trial early)")
       .def("createData", &ActionModel::createData)
@@ -475,4 +552,34 @@ void bind_core(nb::module_& m) {
       .def_rw("alphas", &SolverKKT::alphas)
       .def_rw("th_acceptstep", &SolverKKT::th_acceptstep)
       .def_prop_ro("kkt_residual", &SolverKKT::kkt_residual);
+  nb::class_<SolverCSQP, Solver>(m, "SolverCSQP",
+                                 "stage-wise SQP with an ADMM / Riccati QP for the nodes' hard constraints and "
+                                 "control bounds (Jordana et al. 2023, mim-solvers' CSQP)")
+      .def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a)
+      .def_prop_ro("kkt", &SolverCSQP::kkt, "KKT residual (∞-norm of the Lagrangian's gradient)")
+      .def_prop_ro("primal_infeasibility", &SolverCSQP::primal_infeasibility, "max(‖gaps‖∞, ‖violation‖∞)")
+      .def_prop_ro("constraint_violation", &SolverCSQP::constraint_violation)
+      .def_prop_ro("qp_iterations", &SolverCSQP::qp_iterations, "ADMM iterations of the last QP")
+      .def_prop_ro("qp_iterations_total", &SolverCSQP::qp_iterations_total)
+      .def_prop_ro("rho", &SolverCSQP::rho)
+      .def_prop_ro("qp_primal_residual", &SolverCSQP::qp_primal_residual)
+      .def_prop_ro("qp_dual_residual", &SolverCSQP::qp_dual_residual)
+      .def_prop_ro("constraint_multipliers", &SolverCSQP::constraint_multipliers)
+      .def_prop_ro("lambdas", &SolverCSQP::lambdas)
+      .def_rw("termination_tolerance", &SolverCSQP::termination_tolerance)
+      .def_rw("th_primal", &SolverCSQP::th_primal)
+      .def_rw("max_qp_iter", &SolverCSQP::max_qp_iter)
+      .def_rw("eps_abs", &SolverCSQP::eps_abs)
+      .def_rw("eps_rel", &SolverCSQP::eps_rel)
+      .def_rw("rho_init", &SolverCSQP::rho_init)
+      .def_rw("rho_min", &SolverCSQP::rho_min)
+      .def_rw("rho_max", &SolverCSQP::rho_max)
+      .def_rw("sigma", &SolverCSQP::sigma)
+      .def_rw("admm_alpha", &SolverCSQP::admm_alpha)
+      .def_rw("rho_equality_scale", &SolverCSQP::rho_equality_scale)
+      .def_rw("rho_update_interval", &SolverCSQP::rho_update_interval)
+      .def_rw("per_term_rho", &SolverCSQP::per_term_rho)
+      .def_rw("adaptive_rho_tolerance", &SolverCSQP::adaptive_rho_tolerance)
+      .def_rw("alphas", &SolverCSQP::alphas)
+      .def_rw("infeasibility_window", &SolverCSQP::infeasibility_window);
 }

@@ -140,6 +140,12 @@ void bind_multibody_residuals(nb::module_& m) {
       .def(nb::init<SP, const std::string&, const FrictionCone&, int>(), "state"_a, "contact"_a, "cone"_a, "nu"_a = -1,
            kNu)
       .def_prop_ro("cone", &ResidualContactFrictionCone::cone);
+  nb::class_<ResidualContactFrictionSOC, ResidualContactLinear>(
+      m, "ResidualContactFrictionSOC",
+      "r = (t₁ᵀf, t₂ᵀf, μ nᵀf) for the exact friction cone: a hard constraint with SecondOrderCone(3)")
+      .def(nb::init<SP, const std::string&, const MatRef&, double, int>(), "state"_a, "contact"_a,
+           "rotation"_a = MatrixXd::Identity(3, 3), "mu"_a = 0.7, "nu"_a = -1, kNu)
+      .def_prop_ro("mu", &ResidualContactFrictionSOC::mu);
   nb::class_<ResidualContactWrenchCone, ResidualContactLinear>(
       m, "ResidualContactWrenchCone", "r = A w (6D contact); use with ActivationQuadraticBarrier(cone.lb, cone.ub)")
       .def(nb::init<SP, const std::string&, const WrenchCone&, int>(), "state"_a, "contact"_a, "cone"_a, "nu"_a = -1,

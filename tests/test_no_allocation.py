@@ -72,9 +72,10 @@ LEGGED_SCRIPT = textwrap.dedent(
     """
     import sys, locomo
     from locomo import scenarios
-    sc = scenarios.build(sys.argv[1], knots=5)
+    constrained = len(sys.argv) > 3
+    sc = scenarios.build(sys.argv[1], knots=5, constrained=constrained)
     sc.problem.nthreads = int(sys.argv[2])
-    solver = locomo.SolverFDDP(sc.problem)
+    solver = (locomo.SolverCSQP if constrained else locomo.SolverFDDP)(sc.problem)
     solver.solve(sc.init_xs, sc.init_us, 3)  # set-up
     print(solver._count_solve_allocations(sc.init_xs, sc.init_us, 3))
     """
@@ -86,6 +87,17 @@ LEGGED_SCRIPT = textwrap.dedent(
 def test_legged_solve_does_not_allocate(name, threads):
     """The structured Riccati path, and its OpenMP sections on large nodes at 2 threads, allocate nothing."""
     out = subprocess.run([sys.executable, "-c", LEGGED_SCRIPT, name, str(threads)],
+                         env=dict(os.environ, LD_PRELOAD=COUNTER), capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    count = int(out.stdout.strip().splitlines()[-1])
+    assert count == 0, f"{count} heap allocations during solve()"
+
+
+@pytest.mark.skipif(not os.path.exists(COUNTER), reason="allocation counter library not built")
+@pytest.mark.parametrize("name, threads", [("anymal_jump", 1), ("talos_legs_walk", 2)])
+def test_constrained_solve_does_not_allocate(name, threads):
+    """SolverCSQP on hard torque limits, friction cones (forces and impulses), CoP and joint limits."""
+    out = subprocess.run([sys.executable, "-c", LEGGED_SCRIPT, name, str(threads), "constrained"],
                          env=dict(os.environ, LD_PRELOAD=COUNTER), capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     count = int(out.stdout.strip().splitlines()[-1])

@@ -406,19 +406,64 @@ ActionData::ActionData(const ActionModel& m)
     : model_id(m.id()), xnext(m.state()->zero()), Fx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())),
       Fu(MatrixXd::Zero(m.state()->ndx(), m.nu())), Lx(VectorXd::Zero(m.state()->ndx())), Lu(VectorXd::Zero(m.nu())),
       Lxx(MatrixXd::Zero(m.state()->ndx(), m.state()->ndx())), Lxu(MatrixXd::Zero(m.state()->ndx(), m.nu())),
-      Luu(MatrixXd::Zero(m.nu(), m.nu())), g(VectorXd::Zero(m.ng())), h(VectorXd::Zero(m.nh())),
-      Gx(MatrixXd::Zero(m.ng(), m.state()->ndx())), Gu(MatrixXd::Zero(m.ng(), m.nu())),
-      Hx(MatrixXd::Zero(m.nh(), m.state()->ndx())), Hu(MatrixXd::Zero(m.nh(), m.nu())) {}
+      Luu(MatrixXd::Zero(m.nu(), m.nu())) {}
 
-ActionModel::ActionModel(std::shared_ptr<State> state, int nu, int ng, int nh)
-    : state_(std::move(state)), nu_(nu), ng_(ng), nh_(nh) {
+ActionModel::ActionModel(std::shared_ptr<State> state, int nu) : state_(std::move(state)), nu_(nu) {
   if (!state_) throw std::invalid_argument("action model: state is null");
-  if (nu < 0 || ng < 0 || nh < 0) throw std::invalid_argument("action model: nu, ng, nh must be ≥ 0");
+  if (nu < 0) throw std::invalid_argument("action model: nu must be ≥ 0");
   u_lb_ = VectorXd::Constant(nu, -std::numeric_limits<double>::infinity());
   u_ub_ = VectorXd::Constant(nu, std::numeric_limits<double>::infinity());
+  u_zero_ = VectorXd::Zero(nu);
 }
 
-void ActionModel::collect_uses(std::vector<const UseCount*>& out) const { out.push_back(&uses_); }
+void ActionModel::set_constraints(std::shared_ptr<ConstraintStack> constraints) {
+  uses_.check_unused("set the constraints");
+  if (constraints) {
+    state_->check_compatible("the constraints", *constraints->state());
+    check_size("constraints nu", constraints->nu(), nu_);
+  }
+  constraints_ = std::move(constraints);
+}
+
+void ActionModel::fitConstraintData(ActionData& d) const {
+  const int nc = this->nc(), ndx = state_->ndx();
+  if (!constraints_) {
+    d.constraints.reset();
+  } else if (!d.constraints || !constraints_->fits(*d.constraints)) {
+    d.constraints = constraints_->createData(constraint_shared(d));
+  }
+  if (d.c.size() != nc) d.c = VectorXd::Zero(nc);
+  if (d.Cx.rows() != nc || d.Cx.cols() != ndx) d.Cx = MatrixXd::Zero(nc, ndx);
+  if (d.Cu.rows() != nc || d.Cu.cols() != nu_) d.Cu = MatrixXd::Zero(nc, nu_);
+}
+
+void ActionModel::calcConstraints(ActionData& d, const VecRef& x, const VecRef& u) const {
+  if (!constraints_) return;
+  fitConstraintData(d);
+  restoreConstraintWorkspace(d, x, u, false);
+  constraints_->calc(*d.constraints, x, u, d.c);
+}
+void ActionModel::calcConstraintsDiff(ActionData& d, const VecRef& x, const VecRef& u) const {
+  if (!constraints_) return;
+  fitConstraintData(d);
+  restoreConstraintWorkspace(d, x, u, true);
+  constraints_->calcDiff(*d.constraints, x, u, d.Cx, d.Cu);
+}
+void ActionModel::calcConstraints(ActionData& d, const VecRef& x) const {
+  if (!constraints_) return;
+  fitConstraintData(d);
+  constraints_->calc(*d.constraints, x, u_zero_, d.c);
+}
+void ActionModel::calcConstraintsDiff(ActionData& d, const VecRef& x) const {
+  if (!constraints_) return;
+  fitConstraintData(d);
+  constraints_->calcDiff(*d.constraints, x, u_zero_, d.Cx, d.Cu);
+}
+
+void ActionModel::collect_uses(std::vector<const UseCount*>& out) const {
+  out.push_back(&uses_);
+  if (constraints_) constraints_->collect_uses(out);
+}
 void DifferentialActionModel::collect_uses(std::vector<const UseCount*>& out) const {
   out.push_back(&uses_);
   if (costs_) costs_->collect_uses(out);
@@ -547,6 +592,10 @@ std::shared_ptr<ActionData> IntegratedActionModelEuler::createData() const {
   return std::make_shared<IntegratedActionDataEuler>(*this);
 }
 
+DataCollector* IntegratedActionModelEuler::constraint_shared(ActionData& data) const {
+  return differential_->shared_data(*static_cast<IntegratedActionDataEuler&>(data).differential);
+}
+
 void IntegratedActionModelEuler::calc(ActionData& data, const VecRef& x, const VecRef& u) const {
   auto& d = static_cast<IntegratedActionDataEuler&>(data);
   const int nv = state_->nv();
@@ -646,6 +695,17 @@ namespace {
 constexpr double rk4_point[4] = {0., 0.5, 0.5, 1.};      // yᵢ = x ⊕ (cᵢ dt) kᵢ₋₁
 constexpr double rk4_weight[4] = {1., 2., 2., 1.};       // x' = x ⊕ dt/6 Σ wᵢ kᵢ
 }  // namespace
+
+DataCollector* IntegratedActionModelRK4::constraint_shared(ActionData& data) const {
+  return differential_->shared_data(*static_cast<IntegratedActionDataRK4&>(data).stage[0]);
+}
+void IntegratedActionModelRK4::restoreConstraintWorkspace(ActionData& data, const VecRef& x, const VecRef& u,
+                                                          bool diff) const {
+  // the constraints hold at the node's (x, u) = stage 1; calc and calcDiff end on stage 4
+  auto& d = static_cast<IntegratedActionDataRK4&>(data);
+  differential_->calc(*d.stage[0], x, u);
+  if (diff) differential_->calcDiff(*d.stage[0], x, u);
+}
 
 void IntegratedActionModelRK4::calc(ActionData& data, const VecRef& x, const VecRef& u) const {
   auto& d = static_cast<IntegratedActionDataRK4&>(data);
@@ -758,8 +818,12 @@ ShootingProblem::ShootingProblem(const VecRef& x0, std::vector<std::shared_ptr<A
   if (!terminal_->state()->compatible_with(*running_.back()->state()))
     throw std::invalid_argument("terminal_model has a different state than the running models: " +
                                 terminal_->state()->describe() + " vs " + running_.back()->state()->describe());
-  for (const auto& m : running_) running_data_.push_back(m->createData());
+  for (const auto& m : running_) {
+    running_data_.push_back(m->createData());
+    m->fitConstraintData(*running_data_.back());
+  }
   terminal_data_ = terminal_->createData();
+  terminal_->fitConstraintData(*terminal_data_);
   collect_uses();
   std::vector<const void*> buffers{terminal_data_.get()};
   for (const auto& d : running_data_) buffers.push_back(d.get());
@@ -809,6 +873,15 @@ ShootingProblem::Lock::Lock(const ShootingProblem& problem, const char* what) : 
   if (!problem_.busy_.compare_exchange_strong(expected, true, std::memory_order_acq_rel))
     throw std::runtime_error(std::string("can't ") + what + ": the problem is being solved or evaluated (another "
                              "thread); use one problem per solver and thread");
+  // the nodes' constraints may have been set or extended since: their data and use counts follow
+  try {
+    for (std::size_t t = 0; t < problem_.T(); ++t) problem_.running_[t]->fitConstraintData(*problem_.running_data_[t]);
+    problem_.terminal_->fitConstraintData(*problem_.terminal_data_);
+    problem_.collect_uses();
+  } catch (...) {
+    problem_.busy_.store(false, std::memory_order_release);
+    throw;
+  }
   for (const UseCount* u : problem_.uses_) u->acquire();
 }
 
@@ -817,7 +890,7 @@ ShootingProblem::Lock::~Lock() {
   problem_.busy_.store(false, std::memory_order_release);
 }
 
-void ShootingProblem::collect_uses() {
+void ShootingProblem::collect_uses() const {
   uses_.clear();
   for (const auto& m : running_) m->collect_uses(uses_);
   terminal_->collect_uses(uses_);
@@ -838,7 +911,9 @@ std::shared_ptr<ActionData> ShootingProblem::checked_node(const char* what, cons
                                 ", the problem's " + reference.describe());
   if (data && !model->owns(*data))
     throw std::invalid_argument(std::string(what) + ": data was not created by this model (use model.createData())");
-  return data ? std::move(data) : model->createData();
+  if (!data) data = model->createData();
+  model->fitConstraintData(*data);
+  return data;
 }
 
 void ShootingProblem::update_model(std::size_t t, std::shared_ptr<ActionModel> model, std::shared_ptr<ActionData> data) {
@@ -896,8 +971,13 @@ void ShootingProblem::check_trajectory(const std::vector<VectorXd>& xs, const st
 
 double ShootingProblem::calc(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) {
   const long n = long(T());
-  LOCOMO_FOR_NODES(n, running_[i]->calc(*running_data_[i], xs[i], us[i]));
+  // a node's constraints right after its calc, on its thread (they may read its workspace)
+  LOCOMO_FOR_NODES(n, {
+    running_[i]->calc(*running_data_[i], xs[i], us[i]);
+    running_[i]->calcConstraints(*running_data_[i], xs[i], us[i]);
+  });
   terminal_->calc(*terminal_data_, xs.back());
+  terminal_->calcConstraints(*terminal_data_, xs.back());
   cost_ = terminal_data_->cost;
   for (long i = 0; i < n; ++i) cost_ += running_data_[i]->cost;
   return cost_;
@@ -905,8 +985,12 @@ double ShootingProblem::calc(const std::vector<VectorXd>& xs, const std::vector<
 
 void ShootingProblem::calcDiff(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) {
   const long n = long(T());
-  LOCOMO_FOR_NODES(n, running_[i]->calcDiff(*running_data_[i], xs[i], us[i]));
+  LOCOMO_FOR_NODES(n, {
+    running_[i]->calcDiff(*running_data_[i], xs[i], us[i]);
+    running_[i]->calcConstraintsDiff(*running_data_[i], xs[i], us[i]);
+  });
   terminal_->calcDiff(*terminal_data_, xs.back());
+  terminal_->calcConstraintsDiff(*terminal_data_, xs.back());
 }
 
 double ShootingProblem::rollout(const std::vector<VectorXd>& us, std::vector<VectorXd>& xs) {

@@ -873,6 +873,10 @@ std::shared_ptr<ActionData> ActionModelImpulseFwdDynamics::createData() const {
   return std::make_shared<ActionDataImpulseFwdDynamics>(*this);
 }
 
+DataCollector* ActionModelImpulseFwdDynamics::constraint_shared(ActionData& data) const {
+  return &static_cast<ActionDataImpulseFwdDynamics&>(data).multibody;
+}
+
 void ActionModelImpulseFwdDynamics::quasiStatic(ActionData&, VecOut, const VecRef& x, int, double) const {
   state_->check_state("x", x);
 }

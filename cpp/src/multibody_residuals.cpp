@@ -513,6 +513,23 @@ ResidualContactFrictionCone::ResidualContactFrictionCone(std::shared_ptr<StateMu
                                                          const std::string& contact, const FrictionCone& cone, int nu)
     : ResidualContactLinear(std::move(state), contact, cone.A(), VectorXd::Zero(cone.nr()), nu, 0), cone_(cone) {}
 
+namespace {
+MatrixXd friction_soc_rows(const MatRef& rotation, double mu) {
+  if (!(mu > 0.) || !std::isfinite(mu)) throw std::invalid_argument("mu must be finite and > 0, got " + std::to_string(mu));
+  const Eigen::Matrix3d R = check_rotation("rotation", rotation);
+  MatrixXd A(3, 3);
+  A.row(0) = R.col(0).transpose();
+  A.row(1) = R.col(1).transpose();
+  A.row(2) = mu * R.col(2).transpose();
+  return A;
+}
+}  // namespace
+
+ResidualContactFrictionSOC::ResidualContactFrictionSOC(std::shared_ptr<StateMultibody> state, const std::string& contact,
+                                                       const MatRef& rotation, double mu, int nu)
+    : ResidualContactLinear(std::move(state), contact, friction_soc_rows(rotation, mu), VectorXd::Zero(3), nu, 0),
+      mu_(mu) {}
+
 ResidualContactWrenchCone::ResidualContactWrenchCone(std::shared_ptr<StateMultibody> state, const std::string& contact,
                                                      const WrenchCone& cone, int nu)
     : ResidualContactLinear(std::move(state), contact, cone.A(), VectorXd::Zero(cone.nr()), nu, 6), cone_(cone) {}

@@ -24,18 +24,20 @@ const char* to_string(SolverStatus s) {
     case SolverStatus::regularization_limit: return "regularization_limit";
     case SolverStatus::non_finite: return "non_finite";
     case SolverStatus::interrupted: return "interrupted";
+    case SolverStatus::infeasible: return "infeasible";
   }
   return "unknown";
 }
 
 // ---------------------------------------------------------------- callbacks
-void CallbackVerbose::on_start(const Solver&) {
-  std::printf("%5s %14s %11s %11s %9s %9s %11s\n", "iter", "cost", "stop", "|grad|", "step", "reg", "|gaps|");
-  std::fflush(stdout);
-}
-void CallbackVerbose::on_iteration(const Solver& s) {
-  std::printf("%5d %14.8e %11.4e %11.4e %9.3e %9.2e %11.4e\n", s.iter(), s.cost(), s.stop(), s.grad(), s.step_length(),
-              s.regularization(), s.gap_norm());
+void CallbackVerbose::on_start(const Solver& s) { s.print_verbose(true); }
+void CallbackVerbose::on_iteration(const Solver& s) { s.print_verbose(false); }
+void Solver::print_verbose(bool header) const {
+  if (header)
+    std::printf("%5s %14s %11s %11s %9s %9s %11s\n", "iter", "cost", "stop", "|grad|", "step", "reg", "|gaps|");
+  else
+    std::printf("%5d %14.8e %11.4e %11.4e %9.3e %9.2e %11.4e\n", iter(), cost(), stop(), grad(), step_length(),
+                regularization(), gap_norm());
   std::fflush(stdout);
 }
 void CallbackLogger::on_start(const Solver&) {

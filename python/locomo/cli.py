@@ -22,7 +22,7 @@ COMMANDS = {
     "plot": ("locomo.viz.cli_plot", "a result's figures as PNG files"),
 }
 
-SOLVER_NAMES = ("fddp", "ddp", "box-fddp", "box-ddp", "kkt")
+SOLVER_NAMES = ("fddp", "ddp", "box-fddp", "box-ddp", "kkt", "csqp")
 MAX_THREADS = 256        # ShootingProblem.nthreads accepts no more
 MAX_ITERATIONS = 100000  # an iteration budget beyond this is a typo, not a plan
 MAX_NODES = 200000       # ~ tens of GB for a legged robot: refuse before allocating
@@ -35,14 +35,17 @@ class CliError(Exception):
 def solver_class(name):
     import locomo
     return {"fddp": locomo.SolverFDDP, "ddp": locomo.SolverDDP, "box-fddp": locomo.SolverBoxFDDP,
-            "box-ddp": locomo.SolverBoxDDP, "kkt": locomo.SolverKKT}[name]
+            "box-ddp": locomo.SolverBoxDDP, "kkt": locomo.SolverKKT, "csqp": locomo.SolverCSQP}[name]
 
 
 def add_arguments(p, command):
     if command != "solve":
         return
     p.add_argument("scenario")
-    p.add_argument("--solver", default="fddp", choices=SOLVER_NAMES)
+    p.add_argument("--solver", default=None, choices=SOLVER_NAMES,
+                   help="default: fddp, or csqp with --constrained")
+    p.add_argument("--constrained", action="store_true",
+                   help="hard torque limits, friction cones (forces and impulses), CoP and joint limits")
     p.add_argument("--max-iter", type=int, default=None, help="iteration budget (default: the scenario's)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--dt", type=float, default=None, help="time step in seconds (scenario default if omitted)")
@@ -73,6 +76,8 @@ def build_scenario(args):
     from locomo import scenarios
 
     options = {k: v for k, v in (("dt", args.dt), ("knots", args.knots)) if v is not None}
+    if getattr(args, "constrained", False):
+        options["constrained"] = True
     try:
         sc = scenarios.build(args.scenario, **options)
     except (ValueError, TypeError, OverflowError, MemoryError) as e:
@@ -109,6 +114,8 @@ def solve(args):
         raise CliError(f"knots must be > 0, got {args.knots}")
     check_range("--knots", args.knots, 1, MAX_NODES)
     check_range("--dt", args.dt, 0.0, 10.0)
+    if args.solver is None:
+        args.solver = "csqp" if args.constrained else "fddp"
     sc = build_scenario(args)
     problem = sc.problem
     problem.nthreads = args.threads
@@ -139,7 +146,13 @@ def solve(args):
         "wall_time_s": wall,
         "ms_per_iteration": 1e3 * wall / iters,
         "phase_times_s": timings,
+        "constrained": bool(sc.constrained),
     }
+    if args.solver == "csqp":
+        summary.update({"kkt": solver.kkt, "constraint_violation": solver.constraint_violation,
+                        "qp_iterations": solver.qp_iterations_total})
+    if sc.metrics is not None:
+        summary.update(sc.metrics(solver))
     arrays = {
         "xs": np.array(solver.xs),
         "us": list(solver.us),
@@ -162,6 +175,9 @@ def solve(args):
     print("per iteration: " + ", ".join(f"{phase} {1e3 * timings[phase] / iters:.2f} ms"
                                         for phase in ("calc", "calc_diff", "backward", "forward")) +
           f" ({timings['forward_passes']} forward passes in all)")
+    if sc.metrics is not None:
+        print("limits: " + ", ".join(f"{k} {summary[k]:.4g}" for k in
+                                     ("max_torque_ratio", "max_friction_ratio", "max_cop_ratio") if k in summary))
     print(f"wrote {npz[:-4]}.npz and .json")
     return 0 if converged else 1
 

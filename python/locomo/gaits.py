@@ -12,6 +12,11 @@ jumping. The formulation and weights are those of Crocoddyl's published gait exa
 - the problem's terminal node is the last support node.
 
 Each builder returns the list of nodes; `problem(nodes)` turns it into a ShootingProblem.
+
+`constrained=True` adds hard constraints for SolverCSQP (the costs stay, so an inactive constraint leaves
+the FDDP solution): torque limits from the URDF (control bounds), the exact friction cone ‖f_t‖ ≤ μ f_n
+(a second-order cone) on every support force and every touchdown impulse, the CoP inside the sole for 6D
+contacts, and the joint position and velocity limits.
 """
 from dataclasses import dataclass
 from typing import Dict, List, Sequence
@@ -35,7 +40,8 @@ class GaitBuilder:
     impulse_foot_weight = 1e7
     state_bounds = True  # barrier on joint position / velocity limits in support nodes
 
-    def __init__(self, robot, feet: Sequence[str], reference: str, mu: float = 0.7, integrator: str = "euler"):
+    def __init__(self, robot, feet: Sequence[str], reference: str, mu: float = 0.7, integrator: str = "euler",
+                 constrained: bool = False):
         if integrator not in ("euler", "rk4"):
             raise ValueError(f"integrator must be 'euler' or 'rk4', got '{integrator}'")
         if not mu > 0:
@@ -52,7 +58,10 @@ class GaitBuilder:
         self.mu = mu
         self.surface_rotation = np.eye(3)
         self.integrator = integrator
+        self.constrained = bool(constrained)
         self.state_lb, self.state_ub = locomo.state_limit_bounds(self.state)
+        effort = robot.effort_limit[robot.nv - self.nu:]  # the actuated joints (the free flyer has none)
+        self.torque_limit = np.where(effort > 0, effort, np.inf)
         self._kinematics = {foot: locomo.ResidualEvaluator(
             locomo.ResidualFrameTranslation(self.state, foot, np.zeros(3), 0)) for foot in self.feet}
         self._com = locomo.ResidualEvaluator(locomo.ResidualCoMPosition(self.state, np.zeros(3), 0))
@@ -82,6 +91,21 @@ class GaitBuilder:
     def support_cone_cost(self, costs, foot):
         raise NotImplementedError
 
+    def support_constraints(self, stack, foot, contact_name, nu):
+        """Hard contact constraints of one support force (or touchdown impulse): the exact friction cone."""
+        stack.add(f"{contact_name}_friction",
+                  locomo.ResidualContactFrictionSOC(self.state, contact_name, self.surface_rotation, self.mu, nu),
+                  locomo.SecondOrderCone(3))
+
+    def _constrain_support(self, model, support):
+        stack = locomo.ConstraintStack(self.state, self.nu)
+        for foot in support:
+            self.support_constraints(stack, foot, f"{foot}_contact", self.nu)
+        stack.add("stateLimits", locomo.ResidualState(self.state, self.state.zero(), self.nu),
+                  locomo.BoxSet(self.state_lb, self.state_ub))
+        model.constraints = stack
+        model.set_control_bounds(-self.torque_limit, self.torque_limit)
+
     def foot_residual(self, target: FootTarget, nu):
         return locomo.ResidualFrameTranslation(self.state, target.foot, target.position, nu)
 
@@ -106,8 +130,12 @@ class GaitBuilder:
                       locomo.ActivationQuadraticBarrier(self.state_lb, self.state_ub))
         dam = locomo.DifferentialActionModelContactFwdDynamics(self.state, self.actuation, contacts, costs, 0.0)
         if self.integrator == "rk4":
-            return locomo.IntegratedActionModelRK4(dam, dt)
-        return locomo.IntegratedActionModelEuler(dam, dt)
+            model = locomo.IntegratedActionModelRK4(dam, dt)
+        else:
+            model = locomo.IntegratedActionModelEuler(dam, dt)
+        if self.constrained:
+            self._constrain_support(model, support)
+        return model
 
     def touchdown_node(self, landing: Sequence[str], swing: Sequence[FootTarget]):
         """Impulse dynamics when the `landing` feet touch down, pulling them onto their targets."""
@@ -119,7 +147,16 @@ class GaitBuilder:
             costs.add(f"{target.foot}_footTrack", self.foot_residual(target, 0), self.impulse_foot_weight)
         costs.add("stateReg", locomo.ResidualState(self.state, self.x_default, 0), 1e1,
                   locomo.ActivationWeightedQuadratic(self.impulse_state_weights() ** 2))
-        return locomo.ActionModelImpulseFwdDynamics(self.state, impulses, costs, 0.0, 1e-12)
+        model = locomo.ActionModelImpulseFwdDynamics(self.state, impulses, costs, 0.0, 1e-12)
+        if self.constrained:  # friction on the impulses too
+            stack = locomo.ConstraintStack(self.state, 0)
+            for foot in landing:
+                stack.add(f"{foot}_impulse_friction",
+                          locomo.ResidualContactFrictionSOC(self.state, f"{foot}_impulse", self.surface_rotation,
+                                                            self.mu, 0),
+                          locomo.SecondOrderCone(3))
+            model.constraints = stack
+        return model
 
     def footstep(self, com, swing_start: Dict[str, np.ndarray], step_length, step_height, dt, knots,
                  support: Sequence[str]):
@@ -169,17 +206,25 @@ class GaitBuilder:
         return nodes
 
     def problem(self, x0, nodes):
-        return locomo.ShootingProblem(x0, nodes[:-1], nodes[-1])
+        terminal = nodes[-1]
+        if terminal.constraints is not None:
+            # a terminal node has no control: its forces (at u = 0) are no plan's; only the state limits stay
+            stack = locomo.ConstraintStack(self.state, terminal.nu)
+            if "stateLimits" in terminal.constraints:
+                stack.add("stateLimits", locomo.ResidualState(self.state, self.state.zero(), terminal.nu),
+                          locomo.BoxSet(self.state_lb, self.state_ub))
+            terminal.constraints = stack
+        return locomo.ShootingProblem(x0, nodes[:-1], terminal)
 
 
 class QuadrupedGait(GaitBuilder):
     """Quadruped gaits with 3D point contacts; feet ordered (LF, RF, LH, RH)."""
 
-    def __init__(self, robot, feet=None, mu=0.7, integrator="euler", reference="standing"):
+    def __init__(self, robot, feet=None, mu=0.7, integrator="euler", reference="standing", constrained=False):
         feet = feet or robots.feet(robot.name)
         if len(feet) != 4:
             raise ValueError(f"a quadruped needs 4 feet (LF, RF, LH, RH), got {len(feet)}")
-        super().__init__(robot, feet, reference, mu, integrator)
+        super().__init__(robot, feet, reference, mu, integrator, constrained)
         self.lf, self.rf, self.lh, self.rh = feet
 
     def contact(self, foot):
@@ -245,12 +290,12 @@ class BipedGait(GaitBuilder):
     state_bounds = False
 
     def __init__(self, robot, feet=None, mu=0.7, integrator="euler", reference="half_sitting",
-                 foot_size=(0.1, 0.05)):
+                 foot_size=(0.1, 0.05), constrained=False):
         if feet is None:  # right foot first
             feet = sorted(robots.feet(robot.name), key=lambda f: 0 if ("right" in f or f.startswith("r_")) else 1)
         if len(feet) != 2:
             raise ValueError(f"a biped needs 2 feet (right, left), got {len(feet)}")
-        super().__init__(robot, feet, reference, mu, integrator)
+        super().__init__(robot, feet, reference, mu, integrator, constrained)
         self.right, self.left = feet
         self.foot_half_size = np.asarray(foot_size, dtype=float) / 2
 
@@ -273,6 +318,14 @@ class BipedGait(GaitBuilder):
         cone = locomo.WrenchCone(self.surface_rotation, self.mu, self.foot_half_size)
         costs.add(f"{foot}_wrenchCone", locomo.ResidualContactWrenchCone(self.state, f"{foot}_contact", cone, self.nu),
                   1e1, locomo.ActivationQuadraticBarrier(cone.lb, cone.ub))
+
+    def support_constraints(self, stack, foot, contact_name, nu):
+        """The friction cone on the sole's force, and its CoP inside the sole (support forces only)."""
+        super().support_constraints(stack, foot, contact_name, nu)
+        if contact_name.endswith("_contact"):
+            support = locomo.CoPSupport(self.surface_rotation, self.foot_half_size)
+            stack.add(f"{contact_name}_cop", locomo.ResidualContactCoPPosition(self.state, contact_name, support, nu),
+                      locomo.BoxSet.negative_orthant(4))
 
     def foot_residual(self, target: FootTarget, nu):
         placement = np.eye(4)

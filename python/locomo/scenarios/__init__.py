@@ -21,6 +21,9 @@ class Scenario:
     dt: Optional[float] = None
     # optional: extra arrays saved with the result (e.g. contact forces per node), from the solver
     extras: Optional[Callable[["locomo.Solver"], Dict[str, np.ndarray]]] = None
+    # optional: numbers for the JSON summary (e.g. limit ratios), from the solver
+    metrics: Optional[Callable[["locomo.Solver"], Dict[str, float]]] = None
+    constrained: bool = False  # built with hard constraints (solve it with SolverCSQP)
 
 
 @dataclass
@@ -28,14 +31,15 @@ class ScenarioEntry:
     name: str
     description: str
     build: Callable[..., Scenario]
+    constrained: bool = False  # build(constrained=True) gives the hard-constrained variant
 
 
 REGISTRY: Dict[str, ScenarioEntry] = {}
 
 
-def scenario(name, description):
+def scenario(name, description, constrained=False):
     def register(fn):
-        REGISTRY[name] = ScenarioEntry(name, description, fn)
+        REGISTRY[name] = ScenarioEntry(name, description, fn, constrained)
         return fn
 
     return register
@@ -45,10 +49,16 @@ def names():
     return sorted(REGISTRY)
 
 
-def build(name, **options):
+def build(name, constrained=False, **options):
     if name not in REGISTRY:
         close = locomo.closest_names(name, names(), 3)
         raise ValueError(f"unknown scenario '{name}'; closest: {', '.join(close)} (see `locomo list`)")
+    if constrained:
+        if not REGISTRY[name].constrained:
+            with_constraints = [n for n in names() if REGISTRY[n].constrained]
+            raise ValueError(f"scenario '{name}' has no constrained variant (those with one: "
+                             f"{', '.join(with_constraints)})")
+        options["constrained"] = True
     return REGISTRY[name].build(**options)
 
 

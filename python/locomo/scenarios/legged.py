@@ -32,21 +32,21 @@ KNOT_PARAMETER = {"walking": "step_knots", "trotting": "step_knots", "pacing": "
                   "bounding": "step_knots", "jumping": "flying_knots"}
 
 
-def builder_for(robot_name):
+def builder_for(robot_name, constrained=False):
     robot = robots.load(robot_name)
     if robots.info(robot_name).kind == "biped":
-        return gaits.BipedGait(robot)
-    return gaits.QuadrupedGait(robot)
+        return gaits.BipedGait(robot, constrained=constrained)
+    return gaits.QuadrupedGait(robot, constrained=constrained)
 
 
-def build_legged(name, dt=None, knots=None):
+def build_legged(name, dt=None, knots=None, constrained=False):
     robot_name, gait, params = SCENARIOS[name]
     params = dict(params)
     if dt is not None:
         params["dt"] = dt
     if knots is not None:
         params[KNOT_PARAMETER[gait]] = knots
-    builder = builder_for(robot_name)
+    builder = builder_for(robot_name, constrained)
     touchdowns = _record_touchdowns(builder)
     x0 = builder.x_default
     nodes = getattr(builder, gait)(x0, **params)
@@ -54,7 +54,8 @@ def build_legged(name, dt=None, knots=None):
     init_xs = [x0] * (problem.T + 1)
     init_us = problem.quasi_static([x0] * problem.T)
     return Scenario(name, problem, init_xs, init_us, max_iter=100, dt=params["dt"],
-                    extras=lambda solver: result_extras(solver, builder, touchdowns))
+                    extras=lambda solver: result_extras(solver, builder, touchdowns),
+                    metrics=lambda solver: limit_ratios(solver, builder), constrained=constrained)
 
 
 def _record_touchdowns(builder):
@@ -169,9 +170,57 @@ def result_extras(solver, builder, touchdowns):
     return extras
 
 
+def limit_ratios(solver, builder):
+    """How close a plan comes to the robot's physical limits (≤ 1: within them):
+    max_torque_ratio = max |u| / effort limit; max_friction_ratio = max ‖f_t‖ / (μ f_n) over the support
+    forces and the touchdown impulses (inf for a pulling force); max_cop_ratio = max over the 6D contacts
+    of the CoP's distance from the sole centre / the sole's half size, per axis (biped soles)."""
+    from scipy.spatial.transform import Rotation
+
+    import locomo
+
+    limit = builder.torque_limit
+    torque = max((float(np.max(np.abs(u) / limit)) for u in solver.us if len(u)), default=0.0)
+    friction, cop = 0.0, 0.0
+    half = getattr(builder, "foot_half_size", None)
+    rotations = {f: locomo.ResidualEvaluator(locomo.ResidualFrameRotation(builder.state, f, np.eye(3), 0))
+                 for f in builder.feet} if half is not None else {}
+    for k, (model, data) in enumerate(zip(solver.problem.running_models, solver.problem.running_datas)):
+        kind, names = _contact_names(model)
+        if kind == "contact":
+            stacked = np.asarray(data.differential.forces, dtype=float)
+        elif kind == "impulse":
+            stacked = np.asarray(data.impulses, dtype=float)
+        else:
+            continue
+        if not names:
+            continue
+        width = stacked.size // len(names)
+        for j, name in enumerate(names):
+            wrench = stacked[j * width:(j + 1) * width]  # world-aligned at the contact point
+            f = builder.surface_rotation.T @ wrench[:3]
+            tangential = np.linalg.norm(f[:2])
+            if np.linalg.norm(f) <= 1e-9 * builder.robot.mass:  # no force (a foot landing at rest)
+                continue
+            if f[2] > 0:
+                friction = max(friction, tangential / (builder.mu * f[2]))
+            elif tangential > 0 or f[2] < 0:
+                friction = np.inf
+            if width == 6 and kind == "contact" and name in rotations:
+                R = Rotation.from_rotvec(rotations[name].calc(np.asarray(solver.xs[k])).r).as_matrix()
+                f_sole, tau_sole = R.T @ wrench[:3], R.T @ wrench[3:]
+                if f_sole[2] > 0:
+                    cop_x, cop_y = -tau_sole[1] / f_sole[2], tau_sole[0] / f_sole[2]
+                    cop = max(cop, abs(cop_x) / half[0], abs(cop_y) / half[1])
+                else:
+                    cop = np.inf
+    return {"max_torque_ratio": torque, "max_friction_ratio": float(friction), "max_cop_ratio": float(cop)}
+
+
 def _register(name):
     robot_name, gait, _ = SCENARIOS[name]
-    scenario(name, f"{robot_name} {gait} (Crocoddyl's example parameters)")(lambda dt=None, knots=None: build_legged(name, dt, knots))
+    scenario(name, f"{robot_name} {gait} (Crocoddyl's example parameters)", constrained=True)(
+        lambda dt=None, knots=None, constrained=False: build_legged(name, dt, knots, constrained))
 
 
 for _name in SCENARIOS:

@@ -2,10 +2,12 @@
 //   discrete:      x' = f(x, u), cost ℓ(x, u)                 (ActionModel)
 //   differential:  a = f(q, v, u) (nv accelerations), ℓ(x, u) (DifferentialActionModel),
 //                  turned into an ActionModel by an integrator.
-// Stage-wise constraints g(x, u) = 0 (ng rows) and h(x, u) ≤ 0 (nh rows) have room in the data;
-// the DDP family ignores them, the constrained solver reads them.
+// Hard constraints r(x, u) ∈ S of a node: its ConstraintStack (constraint.hpp), evaluated after the
+// node's calc / calcDiff by ShootingProblem::calc / calcDiff into c, Cx, Cu; the DDP family ignores
+// them, SolverCSQP reads them.
 #pragma once
 
+#include "locomo/core/constraint.hpp"
 #include "locomo/core/cost.hpp"
 
 namespace locomo {
@@ -21,13 +23,14 @@ struct ActionData {
   MatrixXd Fx, Fu;
   VectorXd Lx, Lu;
   MatrixXd Lxx, Lxu, Luu;
-  VectorXd g, h;      // equality / inequality constraint residuals
-  MatrixXd Gx, Gu, Hx, Hu;
+  VectorXd c;         // constraint rows (ActionModel::calcConstraints), nc
+  MatrixXd Cx, Cu;    // their Jacobians, nc × ndx and nc × nu
+  std::shared_ptr<ConstraintStackData> constraints;  // null without constraints
 };
 
 class ActionModel {
  public:
-  ActionModel(std::shared_ptr<State> state, int nu, int ng = 0, int nh = 0);
+  ActionModel(std::shared_ptr<State> state, int nu);
   virtual ~ActionModel() = default;
 
   /// Running node: xnext = f(x, u), cost = ℓ(x, u).
@@ -55,11 +58,23 @@ class ActionModel {
 
   const std::shared_ptr<State>& state() const { return state_; }
   int nu() const { return nu_; }
-  int ng() const { return ng_; }
-  int nh() const { return nh_; }
 
-  /// What a solve holds while it runs (this model, its costs, residuals, contact sets): their mutators
-  /// throw meanwhile.
+  /// The node's hard constraints (null: none). Their residuals read the same shared data as the costs.
+  void set_constraints(std::shared_ptr<ConstraintStack> constraints);
+  const std::shared_ptr<ConstraintStack>& constraints() const { return constraints_; }
+  int nc() const { return constraints_ ? constraints_->nc() : 0; }
+  /// data.c at (x, u), right after calc(data, x, u) on the same thread (the residuals may read what it
+  /// left in the thread's workspace); data.Cx, data.Cu the same after calcDiff. Terminal: u = 0.
+  void calcConstraints(ActionData& data, const VecRef& x, const VecRef& u) const;
+  void calcConstraintsDiff(ActionData& data, const VecRef& x, const VecRef& u) const;
+  void calcConstraints(ActionData& data, const VecRef& x) const;
+  void calcConstraintsDiff(ActionData& data, const VecRef& x) const;
+  /// Sizes data's constraint rows to the current stack (a no-op when they fit; ShootingProblem does it for
+  /// its nodes, so a solve allocates nothing).
+  void fitConstraintData(ActionData& data) const;
+
+  /// What a solve holds while it runs (this model, its costs, constraints, residuals, contact sets):
+  /// their mutators throw meanwhile.
   virtual void collect_uses(std::vector<const UseCount*>& out) const;
 
   /// Control bounds lb ≤ u ≤ ub (default ±inf).
@@ -69,12 +84,18 @@ class ActionModel {
   bool has_control_bounds() const { return has_control_bounds_; }
 
  protected:
+  /// The data the constraints' residuals read (the dynamics' shared data; null for the core models).
+  virtual DataCollector* constraint_shared(ActionData&) const { return nullptr; }
+  /// Puts back in the thread's workspace what the constraints read at (x, u), when calc / calcDiff left
+  /// another point there (RK4: its last stage); diff: after calcDiff.
+  virtual void restoreConstraintWorkspace(ActionData&, const VecRef& /*x*/, const VecRef& /*u*/, bool /*diff*/) const {}
   ObjectId id_;
   UseCount uses_;
   std::shared_ptr<State> state_;
-  int nu_, ng_, nh_;
-  VectorXd u_lb_, u_ub_;
+  int nu_;
+  VectorXd u_lb_, u_ub_, u_zero_;
   bool has_control_bounds_ = false;
+  std::shared_ptr<ConstraintStack> constraints_;
 };
 
 class DifferentialActionModel;
@@ -111,6 +132,8 @@ class DifferentialActionModel {
   std::uint64_t id() const { return id_.value; }
   bool owns(const DifferentialActionData& data) const { return data.model_id == id_.value; }
   virtual void collect_uses(std::vector<const UseCount*>& out) const;
+  /// The data the residuals of this model read (what its dynamics fill), for the node's constraints.
+  DataCollector* shared_data(DifferentialActionData& data) const { return shared(data); }
   /// The cost is the CostSum's alone.
   bool nonnegative_cost() const { return !costs_ || costs_->nonnegative(); }
   int nu() const { return nu_; }

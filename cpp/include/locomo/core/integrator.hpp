@@ -42,6 +42,9 @@ class IntegratedActionModelEuler : public IntegratedActionModel {
   void calc(ActionData& data, const VecRef& x) const override;
   void calcDiff(ActionData& data, const VecRef& x) const override;
   std::shared_ptr<ActionData> createData() const override;
+
+ protected:
+  DataCollector* constraint_shared(ActionData& data) const override;
 };
 
 struct IntegratedActionDataRK4 : public ActionData {
@@ -61,6 +64,10 @@ class IntegratedActionModelRK4 : public IntegratedActionModel {
   void calc(ActionData& data, const VecRef& x) const override;
   void calcDiff(ActionData& data, const VecRef& x) const override;
   std::shared_ptr<ActionData> createData() const override;
+
+ protected:
+  DataCollector* constraint_shared(ActionData& data) const override;
+  void restoreConstraintWorkspace(ActionData& data, const VecRef& x, const VecRef& u, bool diff) const override;
 };
 
 }  // namespace locomo

@@ -16,7 +16,7 @@ class ShootingProblem {
   ShootingProblem(const VecRef& x0, std::vector<std::shared_ptr<ActionModel>> running,
                   std::shared_ptr<ActionModel> terminal);
 
-  /// Total cost Σ ℓᵢ(xᵢ, uᵢ) + ℓ_N(x_N); fills every node's data.
+  /// Total cost Σ ℓᵢ(xᵢ, uᵢ) + ℓ_N(x_N); fills every node's data (constraint rows included).
   double calc(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us);
   /// Derivatives of every node (call calc first).
   void calcDiff(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us);
@@ -76,8 +76,8 @@ class ShootingProblem {
                                            std::shared_ptr<ActionData> data) const;
   void check_idle(const char* what) const;
   /// The use counts of every node's parts (deduplicated), held by a Lock.
-  void collect_uses();
-  std::vector<const UseCount*> uses_;
+  void collect_uses() const;
+  mutable std::vector<const UseCount*> uses_;
   int nthreads_ = 1;
   double cost_ = 0.;
   long revision_ = 0;

@@ -22,7 +22,8 @@
 namespace locomo {
 
 enum class SolverStatus {
-  not_started, converged, max_iterations, line_search_failed, regularization_limit, non_finite, interrupted
+  not_started, converged, max_iterations, line_search_failed, regularization_limit, non_finite, interrupted,
+  infeasible  // the constraints contradict each other (SolverCSQP): the message names the largest violation
 };
 const char* to_string(SolverStatus status);
 
@@ -92,6 +93,8 @@ class Solver {
 
   /// Throws std::invalid_argument naming the first setting out of its range.
   virtual void check_settings() const;
+  /// CallbackVerbose's table: its header, or the row of the current iteration.
+  virtual void print_verbose(bool header) const;
 
   const std::shared_ptr<ShootingProblem>& problem() const { return problem_; }
   const std::vector<VectorXd>& xs() const { return xs_; }

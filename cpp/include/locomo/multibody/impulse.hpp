@@ -92,6 +92,9 @@ class ActionModelImpulseFwdDynamics : public ActionModel {
     if (costs_) costs_->collect_uses(out);
   }
 
+ protected:
+  DataCollector* constraint_shared(ActionData& data) const override;
+
  private:
   void calcImpulse(ActionDataImpulseFwdDynamics& d, const VecRef& x) const;
   void calcImpulseDiff(ActionDataImpulseFwdDynamics& d, const VecRef& x) const;

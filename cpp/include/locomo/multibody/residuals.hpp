@@ -259,6 +259,19 @@ class ResidualContactFrictionCone : public ResidualContactLinear {
   FrictionCone cone_;
 };
 
+/// The exact friction cone as a second-order cone: r = (t₁ᵀf, t₂ᵀf, μ nᵀf) with (t₁, t₂, n) the columns of
+/// `rotation` (the surface frame in the contact frame), so ‖f_t‖ ≤ μ f_n ⇔ r ∈ SecondOrderCone(3). For a
+/// 6D contact the force part of its wrench. Works on impulse nodes too (Λ instead of λ).
+class ResidualContactFrictionSOC : public ResidualContactLinear {
+ public:
+  ResidualContactFrictionSOC(std::shared_ptr<StateMultibody> state, const std::string& contact, const MatRef& rotation,
+                             double mu, int nu = -1);
+  double mu() const { return mu_; }
+
+ private:
+  double mu_;
+};
+
 /// r = A w (WrenchCone rows) for a 6D contact, to use with ActivationQuadraticBarrier(cone.lb, cone.ub).
 class ResidualContactWrenchCone : public ResidualContactLinear {
  public:

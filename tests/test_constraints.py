@@ -1,0 +1,307 @@
+"""Hard constraints and SolverCSQP: the sets' projections, the constraint rows' Jacobians against finite
+differences on the manifold (Euler, RK4, impulse and terminal nodes), the solver against IPOPT (CasADi) on
+small problems and against FDDP when no constraint is active, infeasible problems, bad input."""
+import numpy as np
+import pytest
+
+import fd
+import locomo
+from locomo import gaits, robots
+
+casadi = pytest.importorskip("casadi")
+
+
+# ------------------------------------------------------------------ sets
+def test_box_projection_and_distance():
+    box = locomo.BoxSet([-1.0, 0.0, -np.inf], [1.0, 0.0, 2.0])
+    z = np.array([3.0, -0.5, 5.0])
+    assert np.allclose(box.project(z), [1.0, 0.0, 2.0])
+    assert box.distance(z) == pytest.approx(3.0)
+    assert box.distance(np.array([0.5, 0.0, -10.0])) == 0.0
+    assert np.allclose(locomo.BoxSet.negative_orthant(2).project([1.0, -1.0]), [0.0, -1.0])
+    assert np.allclose(locomo.BoxSet.equality(2).project([1.0, -1.0]), [0.0, 0.0])
+
+
+@pytest.mark.parametrize("dim", [2, 3, 5])
+def test_second_order_cone_projection_is_the_euclidean_one(dim):
+    cone = locomo.SecondOrderCone(dim)
+    rng = np.random.default_rng(dim)
+    for _ in range(200):
+        z = rng.normal(size=dim) * 3
+        p = cone.project(z)
+        # p in the cone, z − p in the polar cone, ⟨z − p, p⟩ = 0 (Moreau): the projection's optimality
+        assert np.linalg.norm(p[:-1]) <= p[-1] + 1e-12
+        r = z - p
+        assert np.linalg.norm(r[:-1]) <= -r[-1] + 1e-9
+        assert abs(r @ p) < 1e-9
+        assert cone.distance(z) == pytest.approx(np.abs(r).max(), abs=1e-12)
+        assert np.allclose(cone.project(p), p)
+
+
+def test_bad_sets():
+    with pytest.raises(ValueError, match="lb\\[0\\]"):
+        locomo.BoxSet([1.0], [0.0])
+    with pytest.raises(ValueError, match="NaN"):
+        locomo.BoxSet([np.nan], [0.0])
+    with pytest.raises(ValueError, match="size"):
+        locomo.BoxSet([0.0, 0.0], [1.0])
+    with pytest.raises(ValueError, match="dimension"):
+        locomo.SecondOrderCone(1)
+    with pytest.raises(ValueError):
+        locomo.BoxSet.equality(0)
+
+
+def test_stack_checks_sizes_and_names():
+    state = locomo.StateVector(4)
+    stack = locomo.ConstraintStack(state, 2)
+    stack.add("u", locomo.ResidualControl(state, np.zeros(2)), locomo.BoxSet([-1, -1], [1, 1]))
+    with pytest.raises(ValueError, match="exists"):
+        stack.add("u", locomo.ResidualControl(state, np.zeros(2)), locomo.BoxSet([-1, -1], [1, 1]))
+    with pytest.raises(ValueError, match="rows"):
+        stack.add("x", locomo.ResidualState(state, np.zeros(4), 2), locomo.SecondOrderCone(3))
+    with pytest.raises(ValueError, match="nu"):
+        stack.add("x", locomo.ResidualState(state, np.zeros(4), 3), locomo.BoxSet.equality(4))
+    with pytest.raises(ValueError, match="no constraint named"):
+        stack.set_active("missing", False)
+    assert stack.nc == 2 and stack.names == ["u"]
+    model = locomo.ActionModelLQR.random(4, 3, seed=1)
+    with pytest.raises(ValueError, match="nu"):
+        model.constraints = stack
+
+
+# ------------------------------------------------------------------ Jacobians of the rows
+def _contact_nodes(integrator):
+    gait = gaits.QuadrupedGait(robots.load("anymal"), integrator=integrator, constrained=True)
+    support = gait.support_node(1e-2, gait.feet)
+    impulse = gait.touchdown_node(gait.feet[:2], [])
+    return gait, support, impulse
+
+
+def _row_jacobians(model, x, u=None):
+    data = model.createData()
+    if u is None:
+        model.calcConstraintsDiff(data, x)
+    else:
+        model.calcConstraintsDiff(data, x, u)
+
+    def rows_x(xx):
+        d = model.createData()
+        model.calcConstraints(d, xx) if u is None else model.calcConstraints(d, xx, u)
+        return d.c.copy()
+
+    Cx = fd.jacobian_x(rows_x, model.state, x)
+    out = {"Cx": fd.rel_err(data.Cx, Cx)}
+    if u is not None and model.nu:
+        def rows_u(uu):
+            d = model.createData()
+            model.calcConstraints(d, x, uu)
+            return d.c.copy()
+        out["Cu"] = fd.rel_err(data.Cu, fd.jacobian_u(rows_u, u))
+    return out, data
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_constraint_jacobians_match_finite_differences(integrator):
+    gait, support, impulse = _contact_nodes(integrator)
+    state = gait.state
+    for seed in range(3):
+        x = state.rand(seed)
+        x[state.nq:] *= 0.3
+        u = np.random.default_rng(seed).normal(size=support.nu) * 5
+        errors, data = _row_jacobians(support, x, u)
+        assert support.nc > 0 and np.abs(data.Cu).max() > 0
+        assert errors["Cx"] < 1e-6 and errors["Cu"] < 1e-6, errors
+        errors, data = _row_jacobians(impulse, x)
+        assert impulse.nc > 0 and np.abs(data.Cx).max() > 0
+        assert errors["Cx"] < 1e-6, errors
+        errors, _ = _row_jacobians(support, x)  # as a terminal node
+        assert errors["Cx"] < 1e-6, errors
+
+
+# ------------------------------------------------------------------ against IPOPT
+def _solve_ipopt(build, x0, T, nx, nu, init_x, init_u):
+    """IPOPT (CasADi) on min Σ ℓ(x_t, u_t) + ℓ_T(x_T) s.t. x_{t+1} = f(x_t, u_t), x_0 = x0 and the
+    problem's constraints; build(opti, X, U) adds cost, dynamics and constraints."""
+    opti = casadi.Opti()
+    X, U = opti.variable(nx, T + 1), opti.variable(nu, T)
+    opti.subject_to(X[:, 0] == x0)
+    build(opti, X, U)
+    opti.set_initial(X, np.array(init_x).T)
+    opti.set_initial(U, np.array(init_u).T)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "tol": 1e-12, "acceptable_tol": 1e-12,
+                                                 "sb": "yes", "max_iter": 3000})
+    sol = opti.solve()
+    return np.array(sol.value(X)).T.reshape(T + 1, nx), np.array(sol.value(U)).T.reshape(T, nu), sol.value(opti.f)
+
+
+def _point_mass_problem(T=30, dt=0.05, mu=0.4):
+    """A 1-kg point mass pushed by a force in a friction cone (u = (f_x, f_y, μ f_z) ∈ SOC(3)), to a target."""
+    m, g = 1.0, np.array([0, 0, -9.81])
+    A = np.eye(6)
+    A[:3, 3:] = dt * np.eye(3)
+    scale = np.diag([1, 1, 1 / mu]) / m  # acceleration per control
+    B = np.vstack([dt * dt * scale, dt * scale])
+    f = np.concatenate([dt * dt * g, dt * g])
+    target = np.array([1.0, 0.5, 0.3, 0, 0, 0])
+    Q, R = 1.0 * np.eye(6), 1e-2 * np.eye(3)
+    q = -Q @ target
+    state = locomo.StateVector(6)
+    models = []
+    for _ in range(T):
+        model = locomo.ActionModelLQR(A, B, Q * dt, R * dt, np.zeros((6, 3)), f, q * dt, np.zeros(3))
+        stack = locomo.ConstraintStack(state, 3)
+        stack.add("cone", locomo.ResidualControl(state, np.zeros(3)), locomo.SecondOrderCone(3))
+        model.constraints = stack
+        models.append(model)
+    terminal = locomo.ActionModelLQR(A, B, 100 * Q, R, np.zeros((6, 3)), f, 100 * q, np.zeros(3))
+    problem = locomo.ShootingProblem(np.zeros(6), models, terminal)
+
+    def build(opti, X, U):
+        cost = 0
+        for t in range(T):
+            x, u = X[:, t], U[:, t]
+            cost += dt * (0.5 * casadi.dot(x, Q @ x) + 0.5 * casadi.dot(u, R @ u) + casadi.dot(q, x))
+            opti.subject_to(X[:, t + 1] == A @ x + B @ u + f)
+            opti.subject_to(u[0] ** 2 + u[1] ** 2 <= u[2] ** 2)
+            opti.subject_to(u[2] >= 0)
+        x = X[:, T]
+        opti.minimize(cost + 100 * (0.5 * casadi.dot(x, Q @ x) + casadi.dot(q, x)))
+
+    return problem, build
+
+
+def _cartpole_problem(T=40, dt=0.05, force_limit=3.0, cart_limit=0.35):
+    """Cart-pole swinging its pole up with |f| ≤ force_limit and |p| ≤ cart_limit (symplectic Euler)."""
+    mc, mp, l, g = 1.0, 0.1, 0.5, 9.81
+    state = locomo.StateVector(4)
+    target = np.array([0.0, np.pi, 0.0, 0.0])
+    wx, wu, wT = 1.0, 1e-2, 100.0
+
+    def node(terminal):
+        costs = locomo.CostSum(state, 1)
+        costs.add("state", locomo.ResidualState(state, target, 1), wT if terminal else wx)
+        if not terminal:
+            costs.add("control", locomo.ResidualControl(state, np.zeros(1)), wu)
+        dam = locomo.DifferentialActionModelCartpole(costs, mc, mp, l, g)
+        model = locomo.IntegratedActionModelEuler(dam, dt)
+        stack = locomo.ConstraintStack(state, 1)
+        stack.add("cart", locomo.ResidualState(state, np.zeros(4), 1),
+                  locomo.BoxSet([-cart_limit, -np.inf, -np.inf, -np.inf], [cart_limit, np.inf, np.inf, np.inf]))
+        model.constraints = stack
+        if not terminal:
+            model.set_control_bounds([-force_limit], [force_limit])
+        return model
+
+    problem = locomo.ShootingProblem(np.zeros(4), [node(False) for _ in range(T)], node(True))
+
+    def accel(x, u):
+        s, c, w = casadi.sin(x[1]), casadi.cos(x[1]), x[3]
+        den = mc + mp * s * s
+        return casadi.vertcat((u[0] + mp * s * (l * w * w + g * c)) / den,
+                              -(u[0] * c + mp * l * w * w * s * c + (mc + mp) * g * s) / (l * den))
+
+    def build(opti, X, U):
+        cost = 0
+        for t in range(T):
+            x, u = X[:, t], U[:, t]
+            cost += dt * (0.5 * wx * casadi.sumsqr(x - target) + 0.5 * wu * casadi.sumsqr(u))
+            v_next = x[2:] + dt * accel(x, u)
+            opti.subject_to(X[:, t + 1] == casadi.vertcat(x[:2] + dt * v_next, v_next))
+            opti.subject_to(opti.bounded(-force_limit, u[0], force_limit))
+        for t in range(T + 1):
+            opti.subject_to(opti.bounded(-cart_limit, X[0, t], cart_limit))
+        opti.minimize(cost + 0.5 * wT * casadi.sumsqr(X[:, T] - target))
+
+    return problem, build
+
+
+@pytest.mark.parametrize("make", [_point_mass_problem, _cartpole_problem], ids=["point_mass_cone", "cartpole_limits"])
+def test_csqp_matches_ipopt(make):
+    problem, build = make()
+    solver = locomo.SolverCSQP(problem)
+    solver.termination_tolerance = 1e-9
+    solver.th_primal = 1e-9
+    assert solver.solve([], [], 300), solver.status_message
+    T, nx, nu = problem.T, problem.x0.size, problem.running_models[0].nu
+    xs, us, cost = _solve_ipopt(build, problem.x0, T, nx, nu, solver.xs, solver.us)
+    # warm-started at locomo's optimum, IPOPT stays there: a KKT point of the same problem
+    assert np.abs(np.array(solver.xs) - xs).max() < 1e-5
+    assert np.abs(np.array(solver.us) - us).max() < 1e-5
+    assert solver.cost == pytest.approx(cost, rel=1e-7)
+    assert solver.constraint_violation <= 1e-6
+    # an active constraint, or the test would show nothing
+    assert max(np.abs(y).max() for y in solver.constraint_multipliers if y.size) > 1e-3
+
+
+def test_csqp_from_trivial_start_agrees_with_ipopt_from_the_same():
+    problem, build = _point_mass_problem()
+    T = problem.T
+    init_x, init_u = [problem.x0] * (T + 1), [np.zeros(3)] * T
+    solver = locomo.SolverCSQP(problem)
+    assert solver.solve(init_x, init_u, 300), solver.status_message
+    xs, us, cost = _solve_ipopt(build, problem.x0, T, 6, 3, init_x, init_u)
+    assert solver.cost == pytest.approx(cost, rel=1e-5)
+    assert np.abs(np.array(solver.us) - us).max() < 1e-4
+
+
+# ------------------------------------------------------------------ against the unconstrained solvers
+def test_inactive_constraints_give_the_fddp_solution():
+    gait = gaits.QuadrupedGait(robots.load("anymal"), constrained=True)
+    x0 = gait.x_default.copy()
+    nodes = [gait.support_node(1e-2, gait.feet, gait.com(x0) + [0.02, 0, 0]) for _ in range(20)]
+    for node in nodes:
+        for name in node.constraints.names:
+            node.constraints.set_active(name, False)
+        node.set_control_bounds(-np.full(node.nu, np.inf), np.full(node.nu, np.inf))
+    problem = gait.problem(x0, nodes)
+    fddp = locomo.SolverFDDP(problem)
+    fddp.th_stop = 1e-20
+    fddp.solve([x0] * 20, problem.quasi_static([x0] * 19), 100)
+    csqp = locomo.SolverCSQP(problem)
+    csqp.termination_tolerance = 1e-10
+    assert csqp.solve([x0] * 20, problem.quasi_static([x0] * 19), 300), csqp.status_message
+    assert np.abs(np.array(csqp.xs) - np.array(fddp.xs)).max() < 1e-8
+    assert np.abs(np.array(csqp.us) - np.array(fddp.us)).max() < 1e-8
+    assert csqp.qp_iterations == 1  # no rows: the QP is the LQR
+
+
+def test_infeasible_constraints_are_reported():
+    state = locomo.StateVector(2)
+    models = []
+    for _ in range(10):
+        model = locomo.ActionModelLQR(np.eye(2), np.eye(2), np.eye(2), np.eye(2), np.zeros((2, 2)), np.zeros(2),
+                                      np.zeros(2), np.zeros(2))
+        stack = locomo.ConstraintStack(state, 2)
+        stack.add("u_above", locomo.ResidualControl(state, np.zeros(2)), locomo.BoxSet([1, -np.inf], [np.inf, np.inf]))
+        stack.add("u_below", locomo.ResidualControl(state, np.zeros(2)), locomo.BoxSet([-np.inf, -np.inf], [-1, np.inf]))
+        model.constraints = stack
+        models.append(model)
+    problem = locomo.ShootingProblem(np.zeros(2), models, models[0])
+    solver = locomo.SolverCSQP(problem)
+    assert not solver.solve([], [], 100)
+    assert solver.status == "infeasible"
+    assert "largest violation" in solver.status_message and "'u_" in solver.status_message
+    assert solver.constraint_violation >= 0.99
+
+
+def test_threads_give_the_serial_solution():
+    problem, _ = _point_mass_problem()
+    solver = locomo.SolverCSQP(problem)
+    solver.solve([], [], 50)
+    xs1 = np.array(solver.xs)
+    problem.nthreads = 2
+    solver2 = locomo.SolverCSQP(problem)
+    solver2.solve([], [], 50)
+    assert np.abs(np.array(solver2.xs) - xs1).max() < 1e-10
+
+
+def test_settings_are_validated():
+    problem, _ = _point_mass_problem(T=3)
+    solver = locomo.SolverCSQP(problem)
+    for name, value in [("termination_tolerance", -1.0), ("rho_init", np.nan), ("admm_alpha", 2.0),
+                        ("max_qp_iter", 0), ("alphas", []), ("sigma", 0.0)]:
+        fresh = locomo.SolverCSQP(problem)
+        setattr(fresh, name, value)
+        with pytest.raises(ValueError, match=name):
+            fresh.solve([], [], 2)
+    assert solver.solve([], [], 100)
