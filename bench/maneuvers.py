@@ -7,8 +7,9 @@ and / effort limit, minimum friction margin (μ f_z − ‖f_t‖) / m g, landin
 clearance, unwrapped turn and orientation error, angular momentum drift in flight (the plan, and the
 plan's torques re-simulated by RK4 at dt / 50), and how far that re-simulated flight ends from the plan.
 Strides: peak normal force and knee torque, arms free vs locked.
-The astronaut is also built in Crocoddyl (without its angular-momentum term, which Crocoddyl's free
-dynamics can't evaluate): same cost at the same trajectory, time per iteration.
+The astronaut is also built in Crocoddyl (zero gravity too; without its angular-momentum term, which
+Crocoddyl's free dynamics can't evaluate): same cost at the same trajectory, time per iteration.
+--momentum-study: the flips' and box jumps' plan L drift under other flight discretizations.
 
 Usage: python bench/maneuvers.py [--only name,name] [--no-crocoddyl] [--simulate] [--out FILE.json]
 """
@@ -20,6 +21,9 @@ import sys
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# one OpenMP thread: Crocoddyl's threads, oversubscribed on a loaded machine, made its FDDP iterations
+# 10-20x slower (2.9 s per iteration instead of 0.18 s); the comparison is 1 thread against 1
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
@@ -66,8 +70,8 @@ def fmt(v, spec=".3g"):
 def table(rows):
     head = ("| maneuver | nodes | converged | iterations | time (s) | peak τ (N m) | τ / limit | friction margin "
             "| landing err (mm) | clearance (cm) | turned (°) | orient. err (°) | L drift plan | L drift RK4 "
-            "| Σ local orient. err (°) |")
-    lines = [head, "|" + "---|" * 15]
+            "| Σ local orient. err (°) | open-loop orient. err (°) |")
+    lines = [head, "|" + "---|" * 16]
     for r in rows:
         landing = r.get("landing_error", r.get("footstep_error"))
         lines.append("| " + " | ".join([
@@ -77,7 +81,8 @@ def table(rows):
             fmt(r.get("min_friction_margin")), fmt(None if landing is None else 1e3 * landing),
             fmt(None if "box_clearance" not in r else 100 * r["box_clearance"]), fmt(r.get("turned_deg"), ".1f"),
             fmt(r.get("rotation_error_deg")), fmt(r.get("flight_angular_momentum_plan_drift")),
-            fmt(r.get("flight_angular_momentum_rollout_drift")), fmt(r.get("flight_local_orientation_error_deg"))]) +
+            fmt(r.get("flight_angular_momentum_rollout_drift")), fmt(r.get("flight_local_orientation_error_deg")),
+            fmt(r.get("flight_open_loop_orientation_error_deg"))]) +
             " |")
     strides = {r["name"]: r for r in rows if r["name"].startswith("talos_stride")}
     if strides:
@@ -99,6 +104,7 @@ def crocoddyl_astronaut(maneuver, momentum_weight=M.TALOS_ASTRONAUT_WEIGHTS["mom
     import example_robot_data
 
     rmodel = example_robot_data.load("talos").model
+    rmodel.gravity.linear = np.asarray(maneuver.builder.robot.gravity, dtype=float)  # zero: the astronaut's
     state = crocoddyl.StateMultibody(rmodel)
     actuation = crocoddyl.ActuationModelFloatingBase(state)
     nu = actuation.nu
@@ -184,26 +190,65 @@ def compare_astronaut(maneuver, solver, iterations=5):
             "ms_calc_and_calc_diff": [1e3 * t for t in t_derivatives]}
 
 
-def simulate(maneuver, solver, controller="riccati"):
-    """The plan executed in MuJoCo by locomo.sim (its Plan built here: locomo.sim's own entry points
-    know the legged scenarios only). Returns the simulation summary's scalars."""
-    from locomo.sim import plan as sim_plan
-    from locomo.sim import run as sim_run
+def mujoco_table(rows):
+    lines = ["| maneuver | executes | stopped (s of plan s) | flip-aware | landed | why not "
+             "| max orient. err vs plan (°) | final foot err (cm) | max τ / limit asked |", "|" + "---|" * 9]
+    for r in rows:
+        s = r.get("mujoco_riccati")
+        if not s:
+            continue
+        if "error" in s:
+            lines.append(f"| {r['name']} | not simulated: {s['error']} |" + " |" * 7)
+            continue
+        stopped = (f"{s['fell_reason']} at {s['fell_time_s']:.2f}" if s["fell"] else "no") + \
+            f" ({s['plan_duration_s']:.2f})"
+        lines.append(f"| {r['name']} | {fmt(s['executes'])} | {stopped} | {fmt(s['flip_aware'])} | "
+                     f"{fmt(s['landed'])} | {s['landing_reason'] or '–'} | {s['max_orientation_error_deg']:.1f} | "
+                     f"{100 * s['final_foot_error_m']:.1f} | {s['max_torque_ratio']:.2f} |")
+    return "\n".join(lines)
 
-    feet = list(maneuver.builder.feet)
-    support, impulse, dts = [], [], []
-    for model in maneuver.problem.running_models:
-        sup, imp = sim_plan.node_support(model, feet)
-        support.append(sup)
-        impulse.append(imp)
-        dts.append(0.0 if imp else float(model.dt))
-    plan = sim_plan.Plan(maneuver.name, maneuver.builder.robot.name, maneuver.problem, solver,
-                         [np.array(x) for x in solver.xs], [np.array(u) for u in solver.us], feet, support,
-                         np.array(impulse), np.array(dts), np.concatenate([[0.0], np.cumsum(dts)]),
-                         maneuver.builder)
-    _, summary = sim_run.simulate(plan, controller)
-    return {k: summary[k] for k in ("fell", "fell_reason", "fell_time_s", "plan_duration_s", "final_base_error_m",
-                                    "max_torque_ratio", "plan_pulling_contacts") if k in summary}
+
+_SOLO12_OLD = dict(free_touchdown_velocity=False, flight_edge_substeps=1, joint_velocity_limit=None)
+MOMENTUM_STUDY = {  # the flight's discretization and costs: what they do to the plan's L drift
+    "biped_front_flip": [dict(flight_substeps=n) for n in (1, 2, 4, 6)] +
+                        [dict(flight_substeps=1, flight_edge_substeps=10)],
+    "solo12_backflip": [_SOLO12_OLD, dict(_SOLO12_OLD, flight_substeps=2), dict(_SOLO12_OLD, flight_substeps=4),
+                        dict(_SOLO12_OLD, free_touchdown_velocity=True),
+                        dict(_SOLO12_OLD, free_touchdown_velocity=True, flight_edge_substeps=10),
+                        dict(_SOLO12_OLD, free_touchdown_velocity=True, flight_edge_substeps=10,
+                             joint_velocity_limit=30.0),
+                        {}],
+    "talos_legs_jump_obstacle": [{}, dict(flight_integrator="rk4")] +
+                                [dict(flight_integrator="rk4", flight_substeps=n) for n in (4, 8)] +
+                                [dict(flight_integrator="rk4", flight_substeps=8, free_touchdown_velocity=True)],
+    "anymal_jump_obstacle": [{}, dict(flight_integrator="rk4"), dict(flight_integrator="rk4", flight_substeps=2)],
+}
+MOMENTUM_STUDY_BUILDERS = {
+    "biped_front_flip": lambda **kw: M.flip("talos_legs", **dict(M.TALOS_LEGS_FRONT_FLIP, **kw)),
+    "solo12_backflip": lambda **kw: M.flip("solo12", **dict(M.SOLO12_BACKFLIP, **kw)),
+    "talos_legs_jump_obstacle": lambda **kw: M.jump_obstacle("talos_legs", **dict(M.TALOS_LEGS_JUMP_OBSTACLE, **kw)),
+    "anymal_jump_obstacle": lambda **kw: M.jump_obstacle("anymal", **dict(M.ANYMAL_JUMP_OBSTACLE, **kw)),
+}
+
+
+def momentum_study(names):
+    lines = ["| maneuver | flight discretization | nodes | converged | iterations | time (s) | L drift plan "
+             "| Σ local orient. err (°) | open-loop orient. err (°) | landing err (mm) | orient. err (°) "
+             "| clearance (cm) |", "|" + "---|" * 12]
+    for name in names:
+        for kw in MOMENTUM_STUDY.get(name, []):
+            row, maneuver, solver = run(name, lambda: MOMENTUM_STUDY_BUILDERS[name](**kw))
+            what = ", ".join(f"{k.replace('flight_', '')} {v}" for k, v in kw.items()) or "the default"
+            landing = row.get("landing_error", row.get("footstep_error"))
+            lines.append(f"| {name} | {what} | {row['nodes']} | {fmt(row['converged'])} | {row['iterations_total']} | "
+                         f"{row['time_s']:.1f} | {fmt(row.get('flight_angular_momentum_plan_drift'))} | "
+                         f"{fmt(row.get('flight_local_orientation_error_deg'))} | "
+                         f"{fmt(row.get('flight_open_loop_orientation_error_deg'))} | "
+                         f"{fmt(None if landing is None else 1e3 * landing)} | {fmt(row.get('rotation_error_deg'))} | "
+                         f"{fmt(None if 'box_clearance' not in row else 100 * row['box_clearance'])} |")
+            print(lines[-1], flush=True)
+            del maneuver, solver
+    return "\n".join(lines)
 
 
 def main():
@@ -212,6 +257,8 @@ def main():
     p.add_argument("--no-crocoddyl", action="store_true")
     p.add_argument("--out", default="")
     p.add_argument("--simulate", action="store_true", help="also execute the contact maneuvers in MuJoCo (Riccati)")
+    p.add_argument("--momentum-study", action="store_true",
+                   help="only the flights' L drift at finer discretizations (flips, box jumps)")
     args = p.parse_args()
     todo = maneuvers()
     if args.only:
@@ -219,7 +266,10 @@ def main():
         if unknown:
             sys.exit(f"unknown maneuvers: {', '.join(unknown)} (known: {', '.join(todo)})")
         todo = {n: todo[n] for n in args.only.split(",")}
-    print(f"# maneuvers, {datetime.date.today()}, {machine()}\n", flush=True)
+    print(f"# maneuvers, {datetime.date.today()}, {machine()}, load {os.getloadavg()[0]:.1f}\n", flush=True)
+    if args.momentum_study:
+        print("\n" + momentum_study([n for n in todo if n in MOMENTUM_STUDY]))
+        return
     rows, comparison = [], None
     for name, build in todo.items():
         row, maneuver, solver = run(name, build)
@@ -228,18 +278,25 @@ def main():
         if name == "talos_astronaut" and not args.no_crocoddyl:
             comparison = compare_astronaut(maneuver, solver)
         if args.simulate and name != "talos_astronaut":
-            row["mujoco_riccati"] = simulate(maneuver, solver)
+            try:
+                row["mujoco_riccati"] = M.simulate(maneuver, solver)
+            except ValueError as e:  # the arms-locked strides: a reduced model
+                row["mujoco_riccati"] = {"error": str(e)}
             print(f"  MuJoCo (Riccati): {row['mujoco_riccati']}", flush=True)
         del maneuver, solver
     print()
     print(table(rows))
+    if args.simulate:
+        print("\n" + mujoco_table(rows))
     if comparison:
         c = comparison
-        print(f"\nastronaut without the momentum term, vs Crocoddyl: cost at the same trajectory {c['cost_locomo']:.10g} vs "
+        print(f"\nastronaut without the momentum term, vs Crocoddyl: cost at the same trajectory "
+              f"{c['cost_locomo']:.10g} vs "
               f"{c['cost_crocoddyl']:.10g} (relative difference {c['cost_relative_difference']:.1e}); "
               f"FDDP from x0 and zero torques, {c['iterations']} iterations, 1 thread: "
               f"{c['ms_per_iteration_locomo']:.1f} vs {c['ms_per_iteration_crocoddyl']:.1f} ms/iteration "
-              f"(ratio {c['ratio']:.2f}); problem calc + calcDiff {c['ms_calc_and_calc_diff'][0]:.1f} vs "
+              f"(ratio {c['ratio']:.2f}), costs then {c['cost_after_iterations'][0]:.10g} vs "
+              f"{c['cost_after_iterations'][1]:.10g}; problem calc + calcDiff {c['ms_calc_and_calc_diff'][0]:.1f} vs "
               f"{c['ms_calc_and_calc_diff'][1]:.1f} ms")
     if args.out:
         with open(args.out, "w") as f:

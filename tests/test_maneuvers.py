@@ -34,10 +34,28 @@ def test_jump_obstacle_converges_and_clears_the_box(jump):
 
 def test_jump_obstacle_flight_conserves_angular_momentum(jump):
     maneuver, solver, m = jump
-    # the plan's torques re-simulated by RK4 at dt/50 conserve L about the CoM ...
+    # the plan's torques re-simulated by RK4 at dt/50 conserve L about the CoM, node by node and over
+    # the whole flight ...
     assert m["flight_angular_momentum_rollout_drift"] < 1e-6
+    assert m["flight_open_loop_momentum_drift"] < 1e-6
     # ... the plan's symplectic Euler states don't exactly (an O(dt) discretization error)
     assert 1e-4 < m["flight_angular_momentum_plan_drift"] < 0.3
+
+
+def test_jump_obstacle_rk4_flight_substeps():
+    """RK4 in flight at dt/4 (4 × the flight nodes): the plan's L drift falls from 0.09 (Euler) to ~2e-5."""
+    params = dict(M.TALOS_LEGS_JUMP_OBSTACLE, flight_integrator="rk4", flight_substeps=4)
+    maneuver = M.jump_obstacle("talos_legs", **params)
+    assert len(maneuver.flight_nodes) == 2 * 6 * 4
+    models = maneuver.problem.running_models
+    assert models[maneuver.flight_nodes[0]].dt == pytest.approx(0.03 / 4)
+    assert isinstance(models[maneuver.flight_nodes[0]], locomo.IntegratedActionModelRK4)
+    assert isinstance(models[0], locomo.IntegratedActionModelEuler)  # the ground phases keep the gait's
+    solver, log = M.solve_maneuver(maneuver)
+    m = M.metrics(maneuver, solver)
+    assert solver.status == "converged" and m["landing_error"] < 0.01
+    assert m["flight_angular_momentum_plan_drift"] < 1e-4
+    assert m["flight_local_orientation_error_deg"] < 0.05  # Euler: 13.7°
 
 
 def test_jump_obstacle_barrier_is_what_lifts_the_feet():
@@ -55,7 +73,8 @@ def test_jump_obstacle_barrier_is_what_lifts_the_feet():
 
 @pytest.mark.parametrize("argument, value", [
     ("box_height", -0.1), ("box_depth", 0.0), ("jump_length", float("nan")), ("dt", 0.0),
-    ("flying_knots", 0), ("ground_knots", 2.5), ("torque_weight", -1.0), ("box_gap", "far")])
+    ("flying_knots", 0), ("ground_knots", 2.5), ("torque_weight", -1.0), ("box_gap", "far"),
+    ("flight_integrator", "rk45"), ("flight_substeps", 0)])
 def test_jump_obstacle_bad_parameters(argument, value):
     params = dict(M.TALOS_LEGS_JUMP_OBSTACLE, **{argument: value})
     with pytest.raises(ValueError, match=argument):
@@ -78,25 +97,68 @@ def test_jump_scenarios_registered_with_maneuver_extras():
     assert extras["contact_force_world"].shape[0] == sc.problem.T
 
 
+ASTRONAUT_SHORT = dict(turn=30.0, duration=2.0, dt=0.1, stages=1)
+
+
 @pytest.fixture(scope="module")
 def astronaut_short():
-    """A short reorientation (30° in 2 s, 20 nodes); the full 360° runs in bench/maneuvers.py."""
-    maneuver = M.astronaut("talos", turn=30.0, duration=2.0, dt=0.1, stages=1)
+    """A short reorientation (30° in 2 s, 20 nodes) in zero gravity, the momentum term stiffened to 1e6
+    for a last solve as in TALOS_ASTRONAUT; the full 360° runs in bench/maneuvers.py."""
+    maneuver = M.astronaut("talos", final_momentum_weight=1e6, **ASTRONAUT_SHORT)
     solver, log = M.solve_maneuver(maneuver)
-    return maneuver, solver, M.metrics(maneuver, solver)
+    return maneuver, solver, M.metrics(maneuver, solver), log
 
 
 def test_astronaut_turns_with_zero_angular_momentum(astronaut_short):
-    maneuver, solver, m = astronaut_short
-    assert solver.status == "converged", solver.status_message
+    maneuver, solver, m, log = astronaut_short
+    assert [status for status, _, _ in log] == ["converged"] * 2  # the solve, then the stiffer one
     assert m["rotation_error_deg"] < 1.0
+    assert abs(m["turned_deg"] - 30.0) < 1.0
     assert abs(m["final_rotation_deg"][2] - 30.0) < 1.0
     assert m["final_velocity_norm"] < 1e-2  # rest to rest
     assert m["peak_torque_over_limit"] <= 1.01
     # the plan's torques re-simulated at dt/50 (RK4) keep L about the CoM at zero: ≤ 1e-6 of the
     # angular momentum the joints carry
     assert m["flight_angular_momentum_rollout_drift"] < 1e-6
-    assert m["flight_angular_momentum_plan_drift"] < 1e-2
+    # and so do the plan's own states (5e-7 measured; 5e-4 without the stiffer solve)
+    assert m["flight_angular_momentum_plan_drift"] < 1e-6
+
+
+def test_astronaut_momentum_over_time(astronaut_short):
+    """L about the CoM at every node ≤ 1e-6 × the largest angular momentum the joints carry (≈ 2 kg m²/s)."""
+    maneuver, solver, m, log = astronaut_short
+    b = maneuver.builder
+    ev = M._momentum_evaluator(b.state)
+    xs = [np.asarray(x) for x in solver.xs]
+    L = np.array([np.linalg.norm(ev.calc(x).r[3:]) for x in xs])
+    joints = []
+    for x in xs:
+        y = x.copy()
+        y[b.robot.nq: b.robot.nq + 6] = 0.0
+        joints.append(np.linalg.norm(ev.calc(y).r[3:]))
+    assert 0.5 < max(joints) < 10.0
+    assert np.max(L) < 1e-6 * max(joints)
+
+
+def test_astronaut_without_stiffer_momentum_drifts():
+    """The momentum weight 1e3 alone: the plan pumps L through the Euler discretization (5e-4)."""
+    maneuver = M.astronaut("talos", **ASTRONAUT_SHORT)
+    assert not maneuver.passes
+    solver, log = M.solve_maneuver(maneuver)
+    assert 1e-4 < M.metrics(maneuver, solver)["flight_angular_momentum_plan_drift"] < 1e-2
+
+
+def test_astronaut_is_in_zero_gravity():
+    """Zero torques from rest: nothing moves in zero gravity; under the Earth's the base falls."""
+    maneuver = M.astronaut("talos", **ASTRONAUT_SHORT)
+    assert np.array_equal(maneuver.builder.robot.gravity, np.zeros(3))
+    assert maneuver.builder.robot.name == "talos"
+    x0 = maneuver.init_xs[0]
+    xs = maneuver.problem.rollout(maneuver.init_us)
+    assert max(np.max(np.abs(np.asarray(x) - x0)) for x in xs) < 1e-12
+    earth = M.astronaut("talos", gravity=(0.0, 0.0, -9.81), **ASTRONAUT_SHORT)
+    fall = x0[2] - np.asarray(earth.problem.rollout(earth.init_us)[-1])[2]
+    assert fall == pytest.approx(0.5 * 9.81 * 2.0 ** 2, rel=0.06)  # symplectic Euler: g dt² T (T + 1) / 2
 
 
 def test_unwrapped_rotation_tells_360_from_0():
@@ -114,7 +176,9 @@ def test_unwrapped_rotation_tells_360_from_0():
 
 @pytest.mark.parametrize("argument, value", [
     ("turn", 0.0), ("turn", float("inf")), ("duration", -1.0), ("dt", 0.0), ("stages", 0), ("axis", "w"),
-    ("momentum_weight", -1.0), ("base_frame", "no_such_frame")])
+    ("momentum_weight", -1.0), ("base_frame", "no_such_frame"), ("gravity", (0.0, 0.0)),
+    ("gravity", "down"), ("gravity", (0.0, 0.0, float("nan"))), ("integrator", "rk45"),
+    ("final_momentum_weight", 0.0), ("final_momentum_weight", -1e6)])
 def test_astronaut_bad_parameters(argument, value):
     with pytest.raises(ValueError, match=argument if argument != "base_frame" else "no_such_frame"):
         M.astronaut("talos", **{argument: value})
@@ -159,26 +223,66 @@ def test_stride_scenarios_registered():
         assert f"talos_stride_{length}_arms_locked" in scenarios.names()
 
 
-def test_solo12_backflip_turns_360_and_lands():
-    """Euler at dt 0.01 (1.5 s here); the scenario uses RK4 (bench/maneuvers.py)."""
-    maneuver = M.flip("solo12", **dict(M.SOLO12_BACKFLIP, integrator="euler"))
+def test_solo12_backflip_turns_360_and_lands_conserving_momentum():
+    """The scenario's back flip (RK4; touchdown free of velocity costs, the flight's first and last
+    nodes split in 20, joint velocities ≤ 30 rad/s): ~10 s here."""
+    maneuver = M.flip("solo12", **M.SOLO12_BACKFLIP)
     assert len(maneuver.stages) == 3
+    assert len(maneuver.flight_nodes) == 40 - 2 + 2 * 20
     solver, log = M.solve_maneuver(maneuver)
     m = M.metrics(maneuver, solver)
     assert [status for status, _, _ in log] == ["converged"] * 4
-    assert abs(m["turned_deg"] + 360.0) < 3.0  # a back flip, not a 0° hop
+    assert abs(m["turned_deg"] + 360.0) < 1.0  # a back flip, not a 0° hop
     assert m["rotation_error_deg"] < 1.0
     assert m["landing_error"] < 0.01
     assert m["flight_angular_momentum_rollout_drift"] < 1e-6
-    assert m["flight_local_orientation_error_deg"] < 15.0
+    assert m["flight_angular_momentum_plan_drift"] < 1e-6  # 6e-7 measured (1.0 before: docs/maneuvers.md)
+    assert m["flight_open_loop_orientation_error_deg"] < 0.1
+
+
+def test_flip_flight_discretization_and_touchdown_weights():
+    maneuver = M.flip("solo12", **dict(M.SOLO12_BACKFLIP, flight_substeps=2, flight_edge_substeps=5))
+    dts = [maneuver.problem.running_models[k].dt for k in maneuver.flight_nodes]
+    assert len(dts) == 2 * 40 - 2 + 2 * 5
+    assert dts[0] == pytest.approx(0.001) and dts[5] == pytest.approx(0.005) and dts[-1] == pytest.approx(0.001)
+    assert sum(dts) == pytest.approx(0.4)  # the flight lasts flying_knots × dt whatever its nodes
+    b = maneuver.builder
+    assert b.free_touchdown_velocity and np.all(b.impulse_state_weights()[b.robot.nv:] == 0.0)
+    b.free_touchdown_velocity = False
+    assert np.all(b.impulse_state_weights()[b.robot.nv:] == 10.0)
+
+
+def test_flip_momentum_consistency_terms():
+    """The momentum passes' terms: inactive in the first solve, then on L − the mean flight L."""
+    maneuver = M.flip("solo12", **dict(M.SOLO12_BACKFLIP, flight_momentum_weight=1e6, momentum_passes=2))
+    assert len(maneuver.passes) == 2
+    assert len(maneuver.momentum_terms) == len(maneuver.flight_nodes) + 1  # and the touchdown
+    xs = [np.array(x) for x in maneuver.init_xs]
+    for x in xs:
+        x[maneuver.builder.robot.nq + 4] = 2.0  # pitching at 2 rad/s, L the same at every node
+    us = list(maneuver.init_us)
+    before = maneuver.problem.calc(xs, us)
+    L = M.set_momentum_reference(maneuver, xs)
+    assert np.linalg.norm(L) > 0.1
+    assert maneuver.problem.calc(xs, us) == pytest.approx(before, rel=1e-9)  # L = its reference
+    for costs, residual in maneuver.momentum_terms:
+        residual.reference = np.zeros(6)
+    assert maneuver.problem.calc(xs, us) > before + 1e3
 
 
 @pytest.mark.parametrize("argument, value", [
     ("turn", 0.0), ("turn", 1000.0), ("jump_length", float("nan")), ("dt", 0.0), ("flying_knots", 1),
-    ("stages", 0), ("integrator", "rk45"), ("rotation_weight", 0.0), ("joint_velocity_limit", -1.0)])
+    ("stages", 0), ("integrator", "rk45"), ("rotation_weight", 0.0), ("joint_velocity_limit", -1.0),
+    ("flight_substeps", 0), ("flight_edge_substeps", 1.5), ("flight_momentum_weight", -1.0),
+    ("momentum_passes", -1)])
 def test_flip_bad_parameters(argument, value):
     with pytest.raises(ValueError, match=argument):
         M.flip("solo12", **{argument: value})
+
+
+def test_flip_momentum_passes_need_a_weight():
+    with pytest.raises(ValueError, match="momentum_passes"):
+        M.flip("solo12", momentum_passes=1)
 
 
 def test_flip_scenario_registered():
@@ -196,3 +300,33 @@ def test_turn_about_axis_counts_whole_turns(axis):
         xs.append(x)
     assert np.degrees(M.turn_about_axis(xs, axis)) == pytest.approx(-360.0, abs=1e-9)
     assert np.degrees(M.turn_about_axis(xs[:37], axis)) == pytest.approx(-180.0, abs=1e-6)
+
+
+def test_simulate_judges_by_the_landing(jump):
+    """MuJoCo (Riccati): the box jump's plan doesn't execute; the flip-aware path (a maneuver that turns
+    its base) switches the tilt detector off while it runs and restores it."""
+    from locomo.sim import run as sim_run
+
+    maneuver, solver, _ = jump
+    if maneuver.builder.robot.name != "talos_legs":
+        pytest.skip("one robot is enough")
+    tilt = sim_run.FALL_TILT_RAD
+    r = M.simulate(maneuver, solver)
+    assert not r["flip_aware"] and r["fell"] and r["fell_reason"] == "tilt"
+    assert not r["executes"] and not r["landed"] and "stopped before the landing" in r["landing_reason"]
+    assert r["max_orientation_error_deg"] > 45.0
+    maneuver.yaw_target = 0.0  # as a flip: judged by its landing only
+    try:
+        r = M.simulate(maneuver, solver, duration=1.0)
+    finally:
+        maneuver.yaw_target = None
+    assert sim_run.FALL_TILT_RAD == tilt
+    assert r["flip_aware"] and r["fell_reason"] != "tilt"
+    assert not r["executes"] and r["landing_reason"]
+
+
+def test_simulate_needs_feet_and_the_whole_robot():
+    with pytest.raises(ValueError, match="no feet"):
+        M.simulate(M.astronaut("talos", **ASTRONAUT_SHORT), None)
+    with pytest.raises(ValueError, match="reduced"):
+        M.simulate(M.stride(0.8, "locked", **M.TALOS_STRIDE), None)

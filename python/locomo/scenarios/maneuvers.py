@@ -1,8 +1,8 @@
-"""Dynamic maneuvers (thesis ch. 3.4 and 4.4): jumps over a box, the astronaut reorientation in free
-fall. Every builder returns a `Maneuver` (problem, trivial warm start, what the checks need); the
-scenarios `locomo solve NAME` wrap them. `metrics(maneuver, solver)` measures the solution: landing
+"""Dynamic maneuvers (thesis ch. 3.4 and 4.4): jumps over a box, the astronaut reorientation in zero
+gravity, long strides, flips. Every builder returns a `Maneuver` (problem, trivial warm start, what the
+checks need); the scenarios `locomo solve NAME` wrap them. `metrics(maneuver, solver)` measures the solution: landing
 errors, clearance over the box, unwrapped base rotation, angular momentum drift, peak torque / limit,
-minimum friction margin.
+minimum friction margin. `simulate(maneuver, solver)` executes it in MuJoCo and judges it by its landing.
 """
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
@@ -49,6 +49,13 @@ class Maneuver:
     # the next (the first one from init_xs / init_us); empty for maneuvers solved directly. Built one at
     # a time: a 200-node Talos problem holds about 1 GB
     stages: list = field(default_factory=list)
+    # after the final problem's solve, each pass(maneuver, xs) changes that problem (weights, references)
+    # and it is solved again from the last solution: the astronaut's stiffer momentum term, the flips'
+    # momentum consistency
+    passes: list = field(default_factory=list)
+    # the flips' momentum consistency: the final problem's flight-node (cost sum, residual on L about
+    # the CoM) pairs, inactive until a pass sets their reference to the solution's mean flight momentum
+    momentum_terms: list = field(default_factory=list)
 
     def scenario(self, verbose=True):
         """The final problem, warm-started by the continuation stages (solved here, if any)."""
@@ -64,6 +71,14 @@ class Maneuver:
                 print(f"{self.name}: continuation stage {i + 1}/{len(self.stages) + 1}: {solver.status}, "
                       f"{solver.iter} iterations", flush=True)
         xs, us = _fit_warm_start(self, self.problem, xs, us)
+        if self.passes:  # the solves but the last one (the caller's)
+            solver = locomo.SolverFDDP(self.problem)
+            solver.solve(xs, us, self.max_iter)
+            for i, change in enumerate(self.passes):
+                change(self, list(solver.xs))
+                if i < len(self.passes) - 1:
+                    solver.solve(list(solver.xs), list(solver.us), self.max_iter)
+            xs, us = list(solver.xs), list(solver.us)
         return Scenario(self.name, self.problem, xs, us, max_iter=self.max_iter, dt=self.dt,
                         extras=lambda solver: maneuver_extras(self, solver))
 
@@ -96,7 +111,24 @@ def solve_maneuver(maneuver, max_iter=None, callbacks=()):
         solver.solve(xs, us, max_iter or maneuver.max_iter)
         log.append((solver.status, solver.iter, time.perf_counter() - t0))
         xs, us = list(solver.xs), list(solver.us)
+    for change in maneuver.passes:  # re-solve the final problem, changed
+        change(maneuver, xs)
+        t0 = time.perf_counter()
+        solver.solve(xs, us, max_iter or maneuver.max_iter)
+        log.append((solver.status, solver.iter, time.perf_counter() - t0))
+        xs, us = list(solver.xs), list(solver.us)
     return solver, log
+
+
+def set_momentum_reference(maneuver, xs):
+    """Sets the reference of the flight's momentum-consistency residuals to the mean angular momentum
+    about the CoM of `xs`' flight states (conserved in flight: one value for all). Returns it."""
+    ev = _momentum_evaluator(maneuver.builder.state)
+    L = np.mean([ev.calc(np.asarray(xs[k])).r[3:] for k in maneuver.flight_nodes], axis=0)
+    for costs, residual in maneuver.momentum_terms:
+        residual.reference = np.concatenate([np.zeros(3), L])
+        costs.set_active("momentumConsistency", True)
+    return L
 
 
 def _check(name, value, low=0.0, high=np.inf, strict_low=True):
@@ -127,9 +159,33 @@ def add_torque_barrier(builder, nodes, weight, share=1.0):
                                    weight, locomo.ActivationQuadraticBarrier(-limit, limit))
 
 
+class _TouchdownVelocity:
+    """Mixin: free_touchdown_velocity = True drops the velocities from the touchdown's state
+    regularization (the gaits weigh them 10², on the state just before the impact). A flight can't
+    shed its angular momentum: that cost made the plans shed it anyway, through the discretization
+    error of the last flight step (legs whipped at up to 160 rad/s just before the touchdown)."""
+
+    free_touchdown_velocity = False
+
+    def impulse_state_weights(self):
+        w = super().impulse_state_weights()
+        if self.free_touchdown_velocity:
+            w[self.robot.nv:] = 0.0
+        return w
+
+
+class _JumpQuadruped(_TouchdownVelocity, gaits.QuadrupedGait):
+    pass
+
+
+class _JumpBiped(_TouchdownVelocity, gaits.BipedGait):
+    pass
+
+
 # ---------------------------------------------------------------------------------------- box jumps
 def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_height, dt, ground_knots,
-                  flying_knots, clearance=0.03, foot_half_length=None, torque_weight=0.0, name=None):
+                  flying_knots, clearance=0.03, foot_half_length=None, torque_weight=0.0, flight_integrator=None,
+                  flight_substeps=1, free_touchdown_velocity=False, name=None):
     """Take off on all feet, fly over a box and land past it on all feet.
 
     The box starts `box_gap` ahead of the most forward foot and is `box_depth` deep, `box_height` high.
@@ -138,7 +194,10 @@ def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_
     (as the jumping gait does), the second half is free; in every flight node where a foot's nominal
     position (linear in time from takeoff to landing) is within reach of the box, a quadratic barrier
     keeps that foot's height ≥ box_height + clearance. Takeoff and landing are on flat ground.
-    torque_weight > 0 adds a quadratic barrier on the torques beyond the robot's effort limits."""
+    torque_weight > 0 adds a quadratic barrier on the torques beyond the robot's effort limits.
+    flight_integrator ('euler', 'rk4'; default the gait's, Euler) and flight_substeps (the flight's
+    nodes at dt / flight_substeps, as many times more of them): the flight's discretization.
+    free_touchdown_velocity: the touchdown doesn't weigh the velocities it lands with."""
     box_height = _check("box_height", box_height, 0.0, 1.0)
     box_depth = _check("box_depth", box_depth, 0.0, 2.0)
     box_gap = _check("box_gap", box_gap, 0.0, 1.0)
@@ -149,9 +208,13 @@ def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_
     torque_weight = _check("torque_weight", torque_weight, 0.0, 1e9, strict_low=False)
     ground_knots = _check_int("ground_knots", ground_knots)
     flying_knots = _check_int("flying_knots", flying_knots)
+    flight_substeps = _check_int("flight_substeps", flight_substeps, 1, 100)
+    if flight_integrator not in (None, "euler", "rk4"):
+        raise ValueError(f"flight_integrator must be 'euler' or 'rk4', got {flight_integrator!r}")
     robot = robots.load(robot_name)
     biped = robots.info(robot_name).kind == "biped"
-    builder = gaits.BipedGait(robot) if biped else gaits.QuadrupedGait(robot)
+    builder = _JumpBiped(robot) if biped else _JumpQuadruped(robot)
+    builder.free_touchdown_velocity = bool(free_touchdown_velocity)
     if foot_half_length is None:
         foot_half_length = 0.1 if biped else 0.02  # Talos' sole: 0.2 m long; point feet: the foot's radius
     touchdowns = _record_touchdowns(builder)
@@ -170,14 +233,17 @@ def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_
     com[2] = builder.com(x0)[2]
     nodes = [builder.support_node(dt, builder.feet) for _ in range(ground_knots)]
     apex = np.array([jump_length / 2, 0.0, jump_height])
-    flight = 2 * flying_knots
+    up = flying_knots * flight_substeps  # nodes up to the apex
+    flight = 2 * up
     reach = foot_half_length + 0.02  # nominal foot positions this close to the box get the barrier
     lb = np.array([-np.inf, -np.inf, box_height + clearance])
     ub = np.full(3, np.inf)
     flight_nodes = []
+    ground_integrator = builder.integrator
+    builder.integrator = flight_integrator or ground_integrator
     for k in range(flight):
-        target = com + apex * (k + 1) / flying_knots if k < flying_knots else None
-        node = builder.support_node(dt, [], target)
+        target = com + apex * (k + 1) / up if k < up else None
+        node = builder.support_node(dt / flight_substeps, [], target)
         s = k / flight  # the node's state: s = 0 is the takeoff state (feet still on the ground)
         for foot, p in feet0.items():
             x = p[0] + s * jump_length
@@ -187,6 +253,7 @@ def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_
                     1e6, locomo.ActivationQuadraticBarrier(lb, ub))
         flight_nodes.append(len(nodes))
         nodes.append(node)
+    builder.integrator = ground_integrator
     landing = {f: feet0[f] + step for f in builder.feet}
     nodes.append(builder.touchdown_node(builder.feet, [gaits.FootTarget(f, landing[f]) for f in builder.feet]))
     settle = com + step
@@ -290,30 +357,39 @@ class _FreeOrientation:
         return w
 
 
-class _FlipQuadruped(_FreeOrientation, gaits.QuadrupedGait):
+class _FlipQuadruped(_FreeOrientation, _TouchdownVelocity, gaits.QuadrupedGait):
     pass
 
 
-class _FlipBiped(_FreeOrientation, gaits.BipedGait):
+class _FlipBiped(_FreeOrientation, _TouchdownVelocity, gaits.BipedGait):
     pass
 
 
 def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flying_knots=40, landed_knots=20,
          rotation_weight=1e4, torque_weight=1e2, stages=4, integrator="euler", joint_velocity_limit=None,
-         name=None):
+         flight_substeps=1, flight_edge_substeps=1, flight_momentum_weight=0.0, momentum_passes=0,
+         free_touchdown_velocity=False, name=None):
     """Take off on all feet, turn the base `turn` degrees about the world y axis in flight (> 0: a
     front flip, nose down first; < 0: a back flip), land on all feet `jump_length` ahead, settle.
 
     Flight nodes track the base orientation Ry(θ_k), θ from 0 to `turn` linearly over the flight (the
     unwrapped rotation; weight `rotation_weight`); the landing impulse pulls the feet onto their
     targets and the base upright; the landed nodes regularize the base orientation as the gaits do
-    (the earlier nodes don't: the gaits' 500² would forbid the flip). Torques within the effort limits (barrier, `torque_weight`).
+    (the earlier nodes don't: the gaits' 500² would forbid the flip). Torques within the effort limits
+    (barrier, `torque_weight`).
     joint_velocity_limit (rad/s): a quadratic barrier on the joint velocities in the flight nodes.
     Continuation over `stages` problems: stage i < stages takes off and turns i/stages × turn over the
     flight, which ends the problem (no landing); the last is the whole maneuver. Each warm-starts the
     next (the nodes a stage lacks: x0 and the quasi-static torques); the first starts from x0
     everywhere and the quasi-static torques. (Tracking the whole 360° at once from the
-    warm start cancels out: the targets beyond 180° pull the other way.)"""
+    warm start cancels out: the targets beyond 180° pull the other way.)
+    The flight's discretization: its nodes at dt / flight_substeps (as many times more of them), the
+    first and the last of them split in flight_edge_substeps (takeoff and touchdown: where the plans
+    move fastest and their integrator errs most). free_touchdown_velocity: the touchdown doesn't weigh
+    the velocities it lands with (see _TouchdownVelocity). flight_momentum_weight > 0 with
+    momentum_passes: after the solve, the flight nodes and the touchdown weigh ‖L − L̄‖² (L̄: the
+    solution's mean flight angular momentum about the CoM) and the problem is solved again, L̄ updated
+    each pass (docs/maneuvers.md: it did not help)."""
     if isinstance(turn, bool) or not isinstance(turn, (int, float, np.floating)) or not np.isfinite(turn) \
             or not 0 < abs(turn) <= 720:
         raise ValueError(f"turn must be a nonzero angle in degrees, |turn| ≤ 720, got {turn!r}")
@@ -331,9 +407,16 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
     torque_weight = _check("torque_weight", torque_weight, 0.0, 1e9, strict_low=False)
     if joint_velocity_limit is not None:
         joint_velocity_limit = _check("joint_velocity_limit", joint_velocity_limit, 0.0, 1e4)
+    flight_substeps = _check_int("flight_substeps", flight_substeps, 1, 100)
+    flight_edge_substeps = _check_int("flight_edge_substeps", flight_edge_substeps, 1, 100)
+    flight_momentum_weight = _check("flight_momentum_weight", flight_momentum_weight, 0.0, 1e12, strict_low=False)
+    momentum_passes = _check_int("momentum_passes", momentum_passes, 0, 20)
+    if momentum_passes and not flight_momentum_weight > 0:
+        raise ValueError("momentum_passes needs flight_momentum_weight > 0")
     robot = load_robot(robot_name)
     biped = robot_name in robots.names() and robots.info(robot_name).kind == "biped"
     builder = (_FlipBiped if biped else _FlipQuadruped)(robot, integrator=integrator)
+    builder.free_touchdown_velocity = bool(free_touchdown_velocity)
     base_frame = robot.frame_names[2]
     x0 = builder.x_default
     feet0 = builder.foot_positions(x0)
@@ -354,13 +437,19 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
         touchdowns = [[(f, landing[f]) for f in builder.feet]]  # what result_extras records of a gait
         nodes = [builder.support_node(dt, builder.feet) for _ in range(ground_knots)]
         flight_nodes = []
-        for k in range(flying_knots + (1 if fraction < 1 else 0)):
-            node = builder.support_node(dt, [])
+        for k, start in enumerate(flight_starts + ([flight_time] if fraction < 1 else [])):
+            node = builder.support_node(flight_dts[min(k, len(flight_dts) - 1)], [])
             node.differential.costs.add(
                 "baseRotation", locomo.ResidualFrameRotation(builder.state, base_frame,
-                                                             rotation_y(fraction * total * k / flying_knots),
+                                                             rotation_y(fraction * total * start / flight_time),
                                                              builder.nu),
                 rotation_weight)
+            if flight_momentum_weight > 0 and fraction == 1:  # switched on by the momentum passes
+                residual = locomo.ResidualCentroidalMomentum(builder.state, np.zeros(6), builder.nu)
+                momentum_terms.append((node.differential.costs, residual))
+                node.differential.costs.add("momentumConsistency", residual, flight_momentum_weight,
+                                            locomo.ActivationWeightedQuadratic(np.array([0.0] * 3 + [1.0] * 3)),
+                                            False)
             if joint_velocity_limit is not None:
                 nv = robot.nv
                 lb = np.concatenate([np.full(nv + 6, -np.inf), np.full(nv - 6, -joint_velocity_limit)])
@@ -376,6 +465,11 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
         touchdown = builder.touchdown_node(builder.feet, [gaits.FootTarget(f, landing[f]) for f in builder.feet])
         touchdown.costs.add("baseRotation", locomo.ResidualFrameRotation(builder.state, base_frame, np.eye(3), 0),
                             rotation_weight * 10)
+        if flight_momentum_weight > 0:  # the touchdown's state ends the flight too
+            residual = locomo.ResidualCentroidalMomentum(builder.state, np.zeros(6), 0)
+            momentum_terms.append((touchdown.costs, residual))
+            touchdown.costs.add("momentumConsistency", residual, flight_momentum_weight,
+                                locomo.ActivationWeightedQuadratic(np.array([0.0] * 3 + [1.0] * 3)), False)
         nodes.append(touchdown)
         builder.free_orientation = False
         nodes += [builder.support_node(dt, builder.feet, com + step) for _ in range(landed_knots)]
@@ -384,18 +478,30 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
             add_torque_barrier(builder, nodes, torque_weight)
         return builder.problem(x0, nodes), touchdowns, flight_nodes
 
+    h = dt / flight_substeps
+    flight_dts = [h] * (flying_knots * flight_substeps)
+    if flight_edge_substeps > 1:  # the first and the last flight nodes split
+        flight_dts = [h / flight_edge_substeps] * flight_edge_substeps + flight_dts[1:-1] + \
+                     [h / flight_edge_substeps] * flight_edge_substeps
+    flight_starts = list(np.concatenate([[0.0], np.cumsum(flight_dts)[:-1]]))
+    flight_time = float(np.sum(flight_dts))
     total = np.radians(turn)
+    momentum_terms = []
     problem, touchdowns, flight_nodes = nodes_for(1.0)
     stage_builders = [lambda f=(i + 1) / stages: nodes_for(f)[0] for i in range(stages - 1)]
     return Maneuver(name or f"{robot_name}_flip", builder, problem, [x0] * (problem.T + 1),
                     problem.quasi_static([x0] * problem.T), dt, 300, touchdowns, None, landing, flight_nodes,
-                    total, base_frame=base_frame, rotation_axis=1, stages=stage_builders)
+                    total, base_frame=base_frame, rotation_axis=1, stages=stage_builders,
+                    momentum_terms=momentum_terms, passes=[set_momentum_reference] * momentum_passes)
 
 
 TALOS_LEGS_FRONT_FLIP = dict(turn=360.0, jump_length=0.0, dt=0.02, ground_knots=25, flying_knots=30,
-                             landed_knots=20, stages=4, integrator="rk4")
+                             landed_knots=20, stages=4, integrator="rk4", flight_substeps=2)
+# the touchdown free of velocity costs, its first and last flight nodes split in 20, the flight's joint
+# velocities within 30 rad/s: what brought the plan's momentum drift from 1.0 to 6e-7 (docs/maneuvers.md)
 SOLO12_BACKFLIP = dict(turn=-360.0, jump_length=0.0, dt=0.01, ground_knots=20, flying_knots=40, landed_knots=20,
-                       stages=4, integrator="rk4")
+                       stages=4, integrator="rk4", free_touchdown_velocity=True, flight_edge_substeps=20,
+                       joint_velocity_limit=30.0)
 
 
 # ---------------------------------------------------------------------------------------- astronaut
@@ -445,26 +551,28 @@ class FreeBody:
 
 
 def astronaut(robot_name="talos", turn=360.0, duration=10.0, dt=0.05, stages=4, axis="z", base_frame=None,
-              rotation_weight=1e3, momentum_weight=1e3, torque_weight=1e2, name=None):
-    """Free fall, no contact, rest to rest: the base turns `turn` degrees about the world `axis` with the
-    limbs alone (thesis ch. 3.4, the astronaut reorientation; the system is non-holonomic: the angular
-    momentum stays zero).
+              rotation_weight=1e3, momentum_weight=1e3, torque_weight=1e2, gravity=(0.0, 0.0, 0.0),
+              integrator="euler", final_momentum_weight=None, name=None):
+    """Zero gravity, no contact, rest to rest: the base turns `turn` degrees about the world `axis` with
+    the limbs alone (thesis ch. 3.4, the astronaut reorientation; the system is non-holonomic: the
+    angular momentum stays zero).
 
-    Gravity: locomo's Robot has no gravity setter, so the robot falls freely under gravity. In a uniform
-    field the motion relative to the falling CoM is exactly that of zero gravity (gravity exerts no
-    moment about the CoM, and with zero torques the joints don't move): joint trajectories, base
-    orientation and angular momentum are those of zero gravity; only the base translation gets −½ g t²,
-    which no cost weighs.
+    Gravity: the robot under `gravity` (default zero: `Robot.with_gravity`). Any uniform field gives the
+    same motion relative to the CoM (no moment about it): (0, 0, −9.81) is the free fall, whose base
+    also drops ½ g t², which no cost weighs.
 
     Costs per node: the base orientation tracks Rz(ψ(t)) with ψ smooth from 0 to `turn` (zero rate at
     both ends: the unwrapped rotation is tracked, 360° is not 0°), weight `rotation_weight`; the
     angular momentum about the CoM is held at 0 (weight `momentum_weight`: the true dynamics conserve
-    it, the Euler discretization does not exactly, and without this cost the solver exploits that
-    error); joints near the reference, velocities small, joint position / velocity limits (barrier),
-    torques within the effort limits (barrier, `torque_weight`). Terminal: the rotation, joints at the
+    it, the discretization does not exactly, and without this cost the solver exploits that error);
+    joints near the reference, velocities small, joint position / velocity limits (barrier), torques
+    within the effort limits (barrier, `torque_weight`). Terminal: the rotation, joints at the
     reference and every velocity zero, weighted 1e3 × more.
     Continuation: `stages` problems with turns turn/stages, 2 turn/stages, …, turn, each warm-starting
-    the next; the first starts from x0 everywhere and zero torques."""
+    the next; the first starts from x0 everywhere and zero torques. final_momentum_weight: after the
+    last stage, its momentum weight is raised to this and it is solved again from its solution (1e6:
+    the plan's own states keep L ≤ 1e-6 of the joints' momentum; 1e3 alone leaves ~5e-4).
+    integrator: 'euler' (symplectic) or 'rk4'."""
     if isinstance(turn, bool) or not isinstance(turn, (int, float, np.floating)) or not np.isfinite(turn) \
             or not 0 < abs(turn) <= 1080:
         raise ValueError(f"turn must be a nonzero angle in degrees, |turn| ≤ 1080, got {turn!r}")
@@ -475,11 +583,23 @@ def astronaut(robot_name="talos", turn=360.0, duration=10.0, dt=0.05, stages=4, 
         raise ValueError(f"axis must be 'x', 'y' or 'z', got {axis!r}")
     for arg, value in (("rotation_weight", rotation_weight), ("momentum_weight", momentum_weight),
                        ("torque_weight", torque_weight)):
-        _check(arg, value, 0.0, 1e9, strict_low=False)
+        _check(arg, value, 0.0, 1e12, strict_low=False)
+    if final_momentum_weight is not None:
+        final_momentum_weight = _check("final_momentum_weight", final_momentum_weight, 0.0, 1e12)
+    try:
+        gravity = np.array(gravity, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"gravity must be a 3-vector (m/s²), got {gravity!r}") from None
+    if gravity.shape != (3,) or not np.all(np.isfinite(gravity)) or np.linalg.norm(gravity) > 100.0:
+        raise ValueError(f"gravity must be a finite 3-vector (m/s²) of norm ≤ 100, got {gravity!r}")
+    if integrator not in ("euler", "rk4"):
+        raise ValueError(f"integrator must be 'euler' or 'rk4', got {integrator!r}")
     knots = int(round(duration / dt))
     if knots < 2 or knots > 5000:
         raise ValueError(f"duration / dt must give 2 to 5000 nodes, got {knots} (duration {duration}, dt {dt})")
     robot = load_robot(robot_name)
+    if not np.array_equal(gravity, np.asarray(robot.gravity)):
+        robot = robot.with_gravity(gravity, name=robot.name)
     refs = robot.reference_configuration_names
     body = FreeBody(robot, "half_sitting" if "half_sitting" in refs else None)
     base_frame = base_frame or robot.frame_names[2]
@@ -492,8 +612,10 @@ def astronaut(robot_name="talos", turn=360.0, duration=10.0, dt=0.05, stages=4, 
     permute = np.roll(np.eye(3), axis_index - 2, axis=(0, 1))  # maps z onto the chosen axis
     weights = np.array([0.0] * 6 + [1.0] * (nv - 6) + [0.0] * 3 + [1.0] * 3 + [1.0] * (nv - 6))
 
-    def node(angle, rate, terminal):
+    def node(angle, rate, terminal, collect=None):
         costs = locomo.CostSum(st, nu)
+        if collect is not None:
+            collect.append(costs)
         rotation = permute @ _rotation_z(angle) @ permute.T
         costs.add("baseRotation", locomo.ResidualFrameRotation(st, base_frame, rotation, nu),
                   rotation_weight * (1e3 if terminal else 1.0))
@@ -511,24 +633,33 @@ def astronaut(robot_name="talos", turn=360.0, duration=10.0, dt=0.05, stages=4, 
                 costs.add("torqueLimit", locomo.ResidualControl(st, np.zeros(nu)), torque_weight,
                           locomo.ActivationQuadraticBarrier(-limit, limit))
         dam = locomo.DifferentialActionModelFreeFwdDynamics(st, body.actuation, costs)
+        if integrator == "rk4":
+            return locomo.IntegratedActionModelRK4(dam, dt)
         return locomo.IntegratedActionModelEuler(dam, dt)
 
-    def problem(total):
+    def problem(total, collect=None):
         # ψ(t) = total (t/T − sin(2π t/T) / 2π): from 0 to total, zero rate at both ends
         T = knots * dt
         angle = lambda t: total * (t / T - np.sin(2 * np.pi * t / T) / (2 * np.pi))
         rate = lambda t: total / T * (1 - np.cos(2 * np.pi * t / T))
-        nodes = [node(angle(k * dt), rate(k * dt), False) for k in range(knots)]
-        return locomo.ShootingProblem(x0, nodes, node(total, 0.0, True))
+        nodes = [node(angle(k * dt), rate(k * dt), False, collect) for k in range(knots)]
+        return locomo.ShootingProblem(x0, nodes, node(total, 0.0, True, collect))
 
     total = np.radians(turn)
     stage_builders = [lambda f=(i + 1) / stages: problem(total * f) for i in range(stages - 1)]
-    return Maneuver(name or f"{robot_name}_astronaut", body, problem(total), [x0] * (knots + 1),
+    final_costs = []
+    passes = []
+    if final_momentum_weight is not None:
+        def stiffen(maneuver, xs):
+            for costs in final_costs:
+                costs.set_weight("angularMomentum", final_momentum_weight)
+        passes.append(stiffen)
+    return Maneuver(name or f"{robot_name}_astronaut", body, problem(total, final_costs), [x0] * (knots + 1),
                     [np.zeros(nu)] * knots, dt, 300, [], None, {}, list(range(knots)), total,
-                    base_frame=base_frame, rotation_axis=axis_index, stages=stage_builders)
+                    base_frame=base_frame, rotation_axis=axis_index, stages=stage_builders, passes=passes)
 
 
-TALOS_ASTRONAUT = dict(turn=360.0, duration=10.0, dt=0.05, stages=4)
+TALOS_ASTRONAUT = dict(turn=360.0, duration=10.0, dt=0.05, stages=4, final_momentum_weight=1e6)
 TALOS_ASTRONAUT_WEIGHTS = dict(rotation=1e3, momentum=1e3, torque=1e2)  # astronaut()'s defaults
 
 
@@ -685,6 +816,9 @@ def flight_momentum(maneuver, xs, us, substeps=50):
       symplectic Euler, does not conserve L exactly: an O(dt) discretization error);
     - local_orientation_error_deg: Σ_k of the angle between the plan's next base orientation and the
       flow's (what the plan's rotation owes to its discretization, at most).
+    - open_loop_orientation_error_deg: the exact flow of the whole flight from its first state under
+      the plan's torques (what executing them open loop does): the angle between its base orientation
+      at the flight's end and the plan's; open_loop_momentum_drift: its L drift (conserved: ~0).
     scale = the largest ‖L‖ in the flight, or, if the motion carries none (the astronaut: L ≈ 0), the
     largest angular momentum the joints alone carry, ‖A_g[:, 6:] v_joints‖ (the base carries its
     opposite)."""
@@ -692,34 +826,47 @@ def flight_momentum(maneuver, xs, us, substeps=50):
         raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
     b = maneuver.builder
     ev = _momentum_evaluator(b.state)
-    fine = locomo.IntegratedActionModelRK4(
-        locomo.DifferentialActionModelFreeFwdDynamics(b.state, b.actuation, locomo.CostSum(b.state, b.nu)),
-        maneuver.dt / substeps)
-    data = fine.createData()
+    free = locomo.DifferentialActionModelFreeFwdDynamics(b.state, b.actuation, locomo.CostSum(b.state, b.nu))
+    fine = {}  # node dt → (RK4 model at dt / substeps, its data)
+
+    def flow(k):
+        dt = float(maneuver.problem.running_models[k].dt) if k < maneuver.problem.T else maneuver.dt
+        if dt not in fine:
+            model = locomo.IntegratedActionModelRK4(free, dt / substeps)
+            fine[dt] = (model, model.createData())
+        return fine[dt]
 
     def joints_only(x):
         y = np.array(x, dtype=float)
         y[b.robot.nq: b.robot.nq + 6] = 0.0
         return ev.calc(y).r[3:].copy()
 
-    plan, rollout, orientation = 0.0, 0.0, 0.0
+    plan, rollout, orientation, open_loop, open_loop_drift = 0.0, 0.0, 0.0, 0.0, 0.0
     for seg in _flight_segments(maneuver.flight_nodes):
         states = [xs[k] for k in seg] + [xs[seg[-1] + 1]]
         L = np.array([ev.calc(x).r[3:].copy() for x in states])
         scale = max(np.max(np.linalg.norm(L, axis=1)),
                     max(np.linalg.norm(joints_only(x)) for x in states), 1e-12)
         plan = max(plan, float(np.max(np.linalg.norm(L - L[0], axis=1)) / scale))
+        chained = np.array(states[0])  # the exact flow of the whole flight from its first state
         for i, k in enumerate(seg):
             x = np.array(states[i])
+            fine_model, data = flow(k)
             for _ in range(substeps):
-                fine.calc(data, x, us[k])
+                fine_model.calc(data, x, us[k])
                 x = np.array(data.xnext)
+                fine_model.calc(data, chained, us[k])
+                chained = np.array(data.xnext)
             rollout = max(rollout, float(np.linalg.norm(ev.calc(x).r[3:] - L[i]) / scale))
             R_plan = _quaternion_matrix(np.asarray(states[i + 1])[3:7])
             R_flow = _quaternion_matrix(x[3:7])
             orientation += float(np.degrees(np.linalg.norm(_log3(R_plan.T @ R_flow))))
+        R_chained = _quaternion_matrix(chained[3:7])
+        open_loop = max(open_loop, float(np.degrees(np.linalg.norm(_log3(R_plan.T @ R_chained)))))
+        open_loop_drift = max(open_loop_drift, float(np.linalg.norm(ev.calc(chained).r[3:] - L[0]) / scale))
     return {"flight_angular_momentum_plan_drift": plan, "flight_angular_momentum_rollout_drift": rollout,
-            "flight_local_orientation_error_deg": orientation}
+            "flight_local_orientation_error_deg": orientation, "flight_open_loop_orientation_error_deg": open_loop,
+            "flight_open_loop_momentum_drift": open_loop_drift}
 
 
 # ---------------------------------------------------------------------------------------- scenarios
@@ -745,7 +892,7 @@ def _astronaut_scenario(dt=None, knots=None):
     return astronaut("talos", name="talos_astronaut", **p).scenario()
 
 
-scenario("talos_astronaut", "Talos in free fall turns its base 360° about the vertical with its limbs alone "
+scenario("talos_astronaut", "Talos in zero gravity turns its base 360° about the vertical with its limbs alone "
                             "(continuation: 4 stages; --knots: nodes)")(_astronaut_scenario)
 def _register_stride(length_cm, arms):
     name = f"talos_stride_{length_cm}" + ("_arms_locked" if arms == "locked" else "")
@@ -789,3 +936,85 @@ for _length in (80, 90, 100):
     _register_stride(_length, "locked")
 _register_jump("anymal_jump_obstacle", "anymal", ANYMAL_JUMP_OBSTACLE)
 _register_jump("talos_legs_jump_obstacle", "talos_legs", TALOS_LEGS_JUMP_OBSTACLE)
+
+
+# ---------------------------------------------------------------------------------------- MuJoCo
+LANDING_FOOT_TOLERANCE = 0.05  # m: a simulated foot this close to its target (the plan's: 1 cm)
+
+
+def simulate(maneuver, solver, controller="riccati", duration=None):
+    """The plan executed in MuJoCo by locomo.sim under `controller` (a locomo.sim Plan built here: its
+    own entry points know the legged scenarios only), judged by its landing.
+
+    locomo.sim stops at its fall detector: base below half its height, tilt > 45°, or divergence. A flip
+    tilts by design, so for a maneuver that turns its base (yaw_target set) the tilt test is off while it
+    runs, and the motion is judged afterwards: `landed` when, from the touchdown on, the base stays
+    above half its height at x0 and within 45° of upright, and at the end every foot is within
+    LANDING_FOOT_TOLERANCE of its landing target (feet with no target: the plan's final positions).
+    `executes`: the simulation did not stop (fell) and the robot landed. Also `max_orientation_error_deg`:
+    the largest angle between the simulated and the planned base orientation (a flip that follows its
+    plan stays small, a failed one does not). Returns the summary's scalars and these."""
+    from locomo.sim import plan as sim_plan
+    from locomo.sim import run as sim_run
+
+    b = maneuver.builder
+    if not b.feet:
+        raise ValueError(f"{maneuver.name} has no feet: nothing to land in MuJoCo")
+    if b.robot.name not in robots.names() or robots.load(b.robot.name).nq != b.robot.nq:
+        raise ValueError(f"{maneuver.name} plans on a reduced or unlisted model of {b.robot.name} "
+                         f"(nq {b.robot.nq}): locomo.sim simulates the robots of locomo.robots whole")
+    feet = list(b.feet)
+    support, impulse, dts = [], [], []
+    for model in maneuver.problem.running_models:
+        sup, imp = sim_plan.node_support(model, feet)
+        support.append(sup)
+        impulse.append(imp)
+        dts.append(0.0 if imp else float(model.dt))
+    xs = [np.array(x) for x in solver.xs]
+    times = np.concatenate([[0.0], np.cumsum(dts)])
+    plan = sim_plan.Plan(maneuver.name, b.robot.name, maneuver.problem, solver, xs, [np.array(u) for u in solver.us],
+                         feet, support, np.array(impulse), np.array(dts), times, b)
+    flip_aware = maneuver.yaw_target is not None
+    tilt = sim_run.FALL_TILT_RAD
+    if flip_aware:
+        sim_run.FALL_TILT_RAD = np.inf  # (a module constant: restored below)
+    try:
+        arrays, summary = sim_run.simulate(plan, controller, duration)
+    finally:
+        sim_run.FALL_TILT_RAD = tilt
+    out = {k: summary[k] for k in ("fell", "fell_reason", "fell_time_s", "plan_duration_s", "simulated_s",
+                                   "final_base_error_m", "max_torque_ratio", "max_slip_m", "plan_pulling_contacts")
+           if k in summary}
+    out["flip_aware"] = flip_aware
+    t, sim_xs, ref_xs = arrays["t"], arrays["xs"], arrays["xs_plan"]
+    out["max_orientation_error_deg"] = float(max(
+        np.degrees(np.linalg.norm(_log3(_quaternion_matrix(r[3:7]).T @ _quaternion_matrix(x[3:7]))))
+        for x, r in zip(sim_xs, ref_xs)))
+    k_land = next((k for k in range(len(impulse)) if impulse[k]), None)
+    t_land = times[k_land] if k_land is not None else 0.0
+    h0 = xs[0][2] - summary["floor_height_m"]
+    after = t >= t_land
+    heights = sim_xs[after, 2] - summary["floor_height_m"]
+    tilts = [sim_run._tilt(np.concatenate([x[:3], [x[6]], x[3:6]])) for x in sim_xs[after]]  # (w, x, y, z)
+    targets = dict(b.foot_positions(xs[-1]))
+    targets.update(maneuver.landing)
+    final_feet = b.foot_positions(sim_xs[-1])
+    foot_error = max(np.linalg.norm(final_feet[f] - p) for f, p in targets.items())
+    out["landing_time_s"] = float(t_land)
+    out["min_base_height_after_landing_m"] = float(np.min(heights)) if len(heights) else float("nan")
+    out["max_tilt_after_landing_deg"] = float(np.degrees(max(tilts))) if tilts else float("nan")
+    out["final_foot_error_m"] = float(foot_error)
+    reasons = []
+    if not len(heights):
+        reasons.append("stopped before the landing")
+    else:
+        if np.min(heights) < sim_run.FALL_HEIGHT_RATIO * h0:
+            reasons.append("base height after the landing")
+        if max(tilts) > sim_run.FALL_TILT_RAD:
+            reasons.append("tilt after the landing")
+    if foot_error > LANDING_FOOT_TOLERANCE:
+        reasons.append(f"feet {100 * foot_error:.0f} cm off their targets")
+    out["landed"] = not reasons
+    out["landing_reason"] = "; ".join(reasons)
+    out["executes"] = bool(out["landed"] and not summary["fell"])
+    return out
