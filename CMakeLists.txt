@@ -60,6 +60,12 @@ if(LOCOMO_SIMD_USED STREQUAL "avx2")
 endif()
 target_compile_options(locomo_core PRIVATE -Wall -Wextra)
 
+# Centroidal model (thesis ch. 2): only the core, one TU per concept (each compiles in seconds).
+add_library(locomo_centroidal STATIC cpp/src/centroidal/contacts.cpp cpp/src/centroidal/action.cpp
+                                     cpp/src/centroidal/residuals.cpp cpp/src/centroidal/activation_gmm.cpp)
+target_link_libraries(locomo_centroidal PUBLIC locomo_core)
+target_compile_options(locomo_centroidal PRIVATE -Wall -Wextra)
+
 # Multibody: Pinocchio. Few TUs: each one that includes Pinocchio's algorithms takes ~30–80 s.
 find_package(pinocchio REQUIRED)
 add_library(locomo_multibody STATIC cpp/src/multibody_robot.cpp cpp/src/multibody_dynamics.cpp
@@ -72,17 +78,19 @@ target_compile_options(locomo_multibody PRIVATE -Wall -Wextra)
 # locomo::core and locomo::multibody (tools/cpp_package.sh builds examples/cpp and tests/cpp on it).
 set_target_properties(locomo_core PROPERTIES EXPORT_NAME core)
 set_target_properties(locomo_multibody PROPERTIES EXPORT_NAME multibody)
+set_target_properties(locomo_centroidal PROPERTIES EXPORT_NAME centroidal)
 add_library(locomo::core ALIAS locomo_core)
 add_library(locomo::multibody ALIAS locomo_multibody)
-install(TARGETS locomo_core locomo_multibody EXPORT locomoTargets ARCHIVE DESTINATION lib COMPONENT cpp
+add_library(locomo::centroidal ALIAS locomo_centroidal)
+install(TARGETS locomo_core locomo_centroidal locomo_multibody EXPORT locomoTargets ARCHIVE DESTINATION lib COMPONENT cpp
         EXCLUDE_FROM_ALL)
 install(DIRECTORY cpp/include/ DESTINATION include COMPONENT cpp EXCLUDE_FROM_ALL)
 install(EXPORT locomoTargets NAMESPACE locomo:: DESTINATION lib/cmake/locomo COMPONENT cpp EXCLUDE_FROM_ALL)
 install(FILES cmake/locomoConfig.cmake DESTINATION lib/cmake/locomo COMPONENT cpp EXCLUDE_FROM_ALL)
 
-nanobind_add_module(_core NB_STATIC bindings/module.cpp bindings/core.cpp bindings/multibody.cpp
+nanobind_add_module(_core NB_STATIC bindings/module.cpp bindings/core.cpp bindings/centroidal.cpp bindings/multibody.cpp
                     bindings/multibody_dynamics.cpp bindings/multibody_residuals.cpp)
-target_link_libraries(_core PRIVATE locomo_core locomo_multibody)
+target_link_libraries(_core PRIVATE locomo_core locomo_centroidal locomo_multibody)
 target_compile_definitions(_core PRIVATE LOCOMO_WITH_MULTIBODY)
 # libpinocchio lives in site-packages/cmeel.prefix/lib, next to the installed package.
 set_target_properties(_core PROPERTIES INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib;${CMEEL_PREFIX}/lib"

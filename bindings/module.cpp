@@ -4,6 +4,7 @@
 
 namespace nb = nanobind;
 void bind_core(nb::module_& m);
+void bind_centroidal(nb::module_& m);
 void bind_multibody(nb::module_& m);
 void bind_multibody_dynamics(nb::module_& m);
 void bind_multibody_residuals(nb::module_& m);
@@ -42,6 +43,7 @@ void add_constructor_fallbacks(nb::module_& m) {
 NB_MODULE(_core, m) {
   m.doc() = "locomo C++ core";
   bind_core(m);
+  bind_centroidal(m);
 #ifdef LOCOMO_WITH_MULTIBODY
   bind_multibody(m);
   bind_multibody_dynamics(m);

@@ -1,4 +1,5 @@
-# find_package(locomo): the static libraries locomo::core (Eigen) and locomo::multibody (Pinocchio),
+# find_package(locomo): the static libraries locomo::core and locomo::centroidal (Eigen) and
+# locomo::multibody (Pinocchio),
 # installed by `cmake --install <build> --component cpp --prefix <dir>` (tools/cpp_package.sh).
 # Their compile options (AVX2 flags, Eigen's alignment settings) come with the targets: a program built
 # against locomo keeps the Eigen ABI of the prebuilt libpinocchio.
