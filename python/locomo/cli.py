@@ -7,6 +7,7 @@ Ctrl-C ends any command with exit code 130, without writing partial results.
 """
 import argparse
 import importlib
+import inspect
 import sys
 import time
 
@@ -47,6 +48,8 @@ def add_arguments(p, command):
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--dt", type=float, default=None, help="time step in seconds (scenario default if omitted)")
     p.add_argument("--knots", type=int, default=None, help="knots per phase (scenario default if omitted)")
+    p.add_argument("--no-feasibility", action="store_true",
+                   help="centroidal scenarios: without the learned kinematic-feasibility cost")
     p.add_argument("--out", default="results", help="output folder (default: results)")
     p.add_argument("--quiet", action="store_true", help="no per-iteration table")
 
@@ -73,6 +76,11 @@ def build_scenario(args):
     from locomo import scenarios
 
     options = {k: v for k, v in (("dt", args.dt), ("knots", args.knots)) if v is not None}
+    if getattr(args, "no_feasibility", False):
+        entry = scenarios.REGISTRY.get(args.scenario)
+        if entry is not None and "feasibility" not in inspect.signature(entry.build).parameters:
+            raise CliError(f"scenario '{args.scenario}' has no feasibility cost: --no-feasibility does not apply")
+        options["feasibility"] = False
     try:
         sc = scenarios.build(args.scenario, **options)
     except (ValueError, TypeError, OverflowError, MemoryError) as e:
@@ -152,6 +160,8 @@ def solve(args):
     arrays.update({f"timing_{k}": np.array(v) for k, v in timings.items()})
     if sc.extras is not None:
         arrays.update(sc.extras(solver))
+    measures = sc.summary(solver) if sc.summary is not None else {}
+    summary.update(measures)
     try:
         npz, _ = results.save(args.out, sc.name, arrays, summary)
     except results.ResultsError as e:
@@ -162,6 +172,8 @@ def solve(args):
     print("per iteration: " + ", ".join(f"{phase} {1e3 * timings[phase] / iters:.2f} ms"
                                         for phase in ("calc", "calc_diff", "backward", "forward")) +
           f" ({timings['forward_passes']} forward passes in all)")
+    if measures:
+        print(", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in measures.items()))
     print(f"wrote {npz[:-4]}.npz and .json")
     return 0 if converged else 1
 

@@ -66,6 +66,14 @@ def harvest():
         add(state)
         add(locomo.Actuation.floating_base(state))
     add(locomo.StateVector(4))
+    from locomo import centroidal
+    from locomo.scenarios import centroidal as centroidal_scenarios
+    plan = centroidal.build(centroidal_scenarios.jump_forward_sequence(ground=0.1, flight=0.1, landed=0.1), "talos", 0.05)
+    add(plan.problem)
+    for m in plan.problem.running_models[:3]:
+        add(m.createData())
+    for name in plan.problem.running_models[0].costs.names:
+        add(plan.problem.running_models[0].costs[name])
     for cls in (locomo.ActivationQuadratic, locomo.ActivationSmoothAbs):
         add(cls(3))
     add(locomo.CallbackLogger())

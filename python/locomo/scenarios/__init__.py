@@ -21,6 +21,8 @@ class Scenario:
     dt: Optional[float] = None
     # optional: extra arrays saved with the result (e.g. contact forces per node), from the solver
     extras: Optional[Callable[["locomo.Solver"], Dict[str, np.ndarray]]] = None
+    # optional: extra entries of the JSON summary (e.g. measures of the solution), from the solver
+    summary: Optional[Callable[["locomo.Solver"], Dict[str, object]]] = None
 
 
 @dataclass
@@ -52,4 +54,4 @@ def build(name, **options):
     return REGISTRY[name].build(**options)
 
 
-from . import legged, maneuvers, toys  # noqa: E402,F401  (registers the scenarios)
+from . import centroidal, legged, maneuvers, toys  # noqa: E402,F401  (registers the scenarios)
