@@ -212,6 +212,17 @@ def test_scenarios_converge_and_the_feasibility_term_raises_the_minimum_log_dens
     assert measures[True]["min_log_density"] > measures[False]["min_log_density"] + 1.0
 
 
+def test_terminal_costs_rest_and_optional_final_com():
+    plan = centroidal.build(small_stairs(), "talos", DT)
+    assert plan.problem.terminal_model.costs.names == ["rest", "final_com", "feasibility_right_sole_link",
+                                                       "feasibility_left_sole_link"]
+    free = centroidal.build(small_stairs(), "talos", DT, weights=centroidal.CentroidalWeights(final_com=0.0))
+    assert "final_com" not in free.problem.terminal_model.costs.names
+    solver = centroidal.solve(free)
+    assert solver.status == "converged"
+    np.testing.assert_allclose(solver.xs[-1][3:], 0.0, atol=5e-3)   # at rest, wherever the feasibility puts it
+
+
 def test_flight_phase_has_no_controls_and_keeps_momentum():
     plan = centroidal.build(scenarios.jump_forward_sequence(ground=0.5, landed=0.5), "talos", DT,
                             with_feasibility=False)

@@ -32,7 +32,7 @@ class CentroidalWeights:
     friction: float = 1e2            # ½ w ‖violation of the linearized cone rows‖²
     feasibility: float = 1.0         # −w log p per contact
     rest: float = 1e4                # terminal ½ w (‖ċ‖² + ‖L‖²)
-    final_com: float = 1e4           # terminal ½ w ‖c − c_final‖²
+    final_com: float = 1e4           # terminal ½ w ‖c − c_final‖² (0: no final CoM)
 
 
 def gmm_activation(model: feasibility.FeasibilityModel) -> _core.ActivationGMMNegLogDensity:
@@ -200,8 +200,9 @@ def _node_costs(state, cs, phase, mu, weights, gmms, terminal, final_com):
         rest = np.r_[np.zeros(3), np.ones(6)]
         costs.add("rest", _core.ResidualState(state, zero, cs.nu), weights.rest,
                   _core.ActivationWeightedQuadratic(rest))
-        costs.add("final_com", _core.ResidualState(state, np.r_[final_com, np.zeros(6)], cs.nu), weights.final_com,
-                  _core.ActivationWeightedQuadratic(np.r_[np.ones(3), np.zeros(6)]))
+        if weights.final_com > 0:
+            costs.add("final_com", _core.ResidualState(state, np.r_[final_com, np.zeros(6)], cs.nu),
+                      weights.final_com, _core.ActivationWeightedQuadratic(np.r_[np.ones(3), np.zeros(6)]))
     else:
         w = np.r_[np.zeros(3), np.full(3, weights.com_velocity), np.full(3, weights.angular_momentum)]
         costs.add("momentum", _core.ResidualState(state, np.zeros(9), cs.nu), 1.0, _core.ActivationWeightedQuadratic(w))

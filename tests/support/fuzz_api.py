@@ -68,7 +68,8 @@ def harvest():
     add(locomo.StateVector(4))
     from locomo import centroidal
     from locomo.scenarios import centroidal as centroidal_scenarios
-    plan = centroidal.build(centroidal_scenarios.jump_forward_sequence(ground=0.1, flight=0.1, landed=0.1), "talos", 0.05)
+    jump = centroidal_scenarios.jump_forward_sequence(ground=0.1, flight=0.1, landed=0.1)
+    plan = centroidal.build(jump, "talos", 0.05)
     add(plan.problem)
     for m in plan.problem.running_models[:3]:
         add(m.createData())
