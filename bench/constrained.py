@@ -33,7 +33,7 @@ def run(name, constrained, threads, max_iter):
            "ms_per_iteration": 1e3 * wall / max(solver.iter, 1), "cost": solver.cost}
     if constrained:
         row.update(kkt=solver.kkt, violation=solver.constraint_violation, qp_iterations=solver.qp_iterations_total)
-    row.update(sc.metrics(solver))
+    row.update(sc.summary(solver))
     return row
 
 

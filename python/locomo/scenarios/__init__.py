@@ -21,8 +21,8 @@ class Scenario:
     dt: Optional[float] = None
     # optional: extra arrays saved with the result (e.g. contact forces per node), from the solver
     extras: Optional[Callable[["locomo.Solver"], Dict[str, np.ndarray]]] = None
-    # optional: numbers for the JSON summary (e.g. limit ratios), from the solver
-    metrics: Optional[Callable[["locomo.Solver"], Dict[str, float]]] = None
+    # optional: extra entries of the JSON summary (e.g. limit ratios, measures of the solution), from the solver
+    summary: Optional[Callable[["locomo.Solver"], Dict[str, object]]] = None
     constrained: bool = False  # built with hard constraints (solve it with SolverCSQP)
 
 
@@ -62,4 +62,4 @@ def build(name, constrained=False, **options):
     return REGISTRY[name].build(**options)
 
 
-from . import legged, maneuvers, toys  # noqa: E402,F401  (registers the scenarios)
+from . import centroidal, legged, maneuvers, toys  # noqa: E402,F401  (registers the scenarios)

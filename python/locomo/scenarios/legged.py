@@ -55,7 +55,7 @@ def build_legged(name, dt=None, knots=None, constrained=False):
     init_us = problem.quasi_static([x0] * problem.T)
     return Scenario(name, problem, init_xs, init_us, max_iter=100, dt=params["dt"],
                     extras=lambda solver: result_extras(solver, builder, touchdowns),
-                    metrics=lambda solver: limit_ratios(solver, builder), constrained=constrained)
+                    summary=lambda solver: limit_ratios(solver, builder), constrained=constrained)
 
 
 def _record_touchdowns(builder):
