@@ -305,3 +305,46 @@ def test_settings_are_validated():
         with pytest.raises(ValueError, match=name):
             fresh.solve([], [], 2)
     assert solver.solve([], [], 100)
+
+
+# ------------------------------------------------------------------ constrained scenarios
+@pytest.mark.parametrize("name, knots", [("anymal_jump", 10), ("talos_legs_walk", 8)])
+def test_constrained_gaits_stay_within_the_limits(name, knots):
+    """Hard torque limits, friction cones (forces and touchdown impulses), CoP: the plan's ratios ≤ 1,
+    where the unconstrained FDDP plan of the same scenario exceeds at least one of them."""
+    from locomo import scenarios
+    free = scenarios.build(name, knots=knots)
+    fddp = locomo.SolverFDDP(free.problem)
+    fddp.solve(free.init_xs, free.init_us, 100)
+    free_ratios = free.summary(fddp)
+    sc = scenarios.build(name, knots=knots, constrained=True)
+    solver = locomo.SolverCSQP(sc.problem)
+    assert solver.solve(sc.init_xs, sc.init_us, 200), solver.status_message
+    assert solver.kkt <= 1e-6 and solver.constraint_violation <= 1e-6
+    ratios = sc.summary(solver)
+    assert ratios["max_torque_ratio"] <= 1 + 1e-6
+    assert ratios["max_friction_ratio"] <= 1 + 1e-6
+    assert max(free_ratios["max_torque_ratio"], free_ratios["max_friction_ratio"]) > 1.01
+
+
+def test_constrained_centroidal_jump_respects_its_cones():
+    from locomo import scenarios
+    sc = scenarios.build("talos_jump_forward", constrained=True)
+    solver = locomo.SolverCSQP(sc.problem)
+    assert solver.solve(sc.init_xs, sc.init_us, 200), solver.status_message
+    summary = sc.summary(solver)
+    assert summary["max_friction_ratio"] <= 1 + 1e-6
+    assert summary["min_normal_force_N"] >= -1e-6
+    assert summary["dynamics_residual"] <= 1e-8
+
+
+def test_cli_solve_constrained(tmp_path):
+    import json
+    from locomo import cli
+    assert cli.main(["solve", "anymal_trot", "--constrained", "--knots", "6", "--quiet", "--out", str(tmp_path)]) == 0
+    summary = json.loads(next(tmp_path.glob("*.json")).read_text())
+    assert summary["solver"] == "csqp" and summary["constrained"] and summary["converged"]
+    for key in ("max_torque_ratio", "max_friction_ratio", "max_cop_ratio", "kkt", "constraint_violation"):
+        assert key in summary
+    assert summary["max_friction_ratio"] <= 1 + 1e-6
+    assert cli.main(["solve", "cartpole", "--constrained", "--out", str(tmp_path)]) == 2  # no constrained variant

@@ -226,13 +226,28 @@ def _node_costs(state, cs, phase, mu, weights, gmms, terminal, final_com):
     return costs
 
 
+def _phase_constraints(state, cs, phase, mu):
+    """Hard contact constraints of a phase (SolverCSQP): the exact friction cone ‖f_t‖ ≤ μ f_n of every
+    contact (a second-order cone, which also makes f_n ≥ 0) and, for a surface contact, its CoP in the sole."""
+    stack = _core.ConstraintStack(state, cs.nu)
+    for c, m in zip(phase.contacts, mu):
+        stack.add(f"friction_{c.frame}", _core.ResidualContactForceLinear.friction_cone(state, cs, c.frame, m),
+                  _core.SecondOrderCone(3))
+        if c.kind != "3d":
+            support = _core.CoPSupport(c.rotation, np.asarray(c.half_size))
+            stack.add(f"cop_{c.frame}", _core.ResidualContactForceLinear(state, cs, c.frame, support.A),
+                      _core.BoxSet.negative_orthant(4))
+    return stack
+
+
 def build(sequence: ContactSequence, robot: str = "talos", dt: float = 0.05, mu: float | None = None,
           x0=None, final_com=None, with_feasibility: bool = True,
-          weights: CentroidalWeights = CentroidalWeights()) -> CentroidalPlan:
+          weights: CentroidalWeights = CentroidalWeights(), constrained: bool = False) -> CentroidalPlan:
     """The centroidal problem of `sequence` for `robot` (mass, CoM height and feasibility models from its
     name) on the grid `sequence.knots(dt)`. mu overrides every contact's μ. x0 (9) defaults to the CoM
     at the robot's reference height above the first phase's feet, at rest; final_com to the same above
-    the last phase's feet. ValueError for unknown frames, bad sizes or non-finite values."""
+    the last phase's feet. constrained: the friction cones and CoP regions as hard constraints (solve
+    with SolverCSQP; the penalties stay). ValueError for unknown frames, bad sizes or non-finite values."""
     if not isinstance(sequence, ContactSequence):
         raise TypeError(f"sequence must be a locomo.contacts.ContactSequence, got {type(sequence).__name__}")
     robots.info(robot)  # ValueError naming the known robots
@@ -266,7 +281,7 @@ def build(sequence: ContactSequence, robot: str = "talos", dt: float = 0.05, mu:
             gmms[frame] = gmm_activation(models[frame])
 
     state = _core.StateVector(9, 6)
-    phase_sets, phase_mu, phase_costs = {}, {}, {}
+    phase_sets, phase_mu, phase_costs, phase_constraints = {}, {}, {}, {}
     running, sets, mus = [], [], []
     for t, i in enumerate(knots.phase):
         i = int(i)
@@ -275,8 +290,12 @@ def build(sequence: ContactSequence, robot: str = "talos", dt: float = 0.05, mu:
             phase_sets[i] = _contact_set(ph)
             phase_mu[i] = [c.mu if mu is None else mu for c in ph.contacts]
             phase_costs[i] = _node_costs(state, phase_sets[i], ph, phase_mu[i], weights, gmms, False, None)
+            if constrained and phase_sets[i].nu:
+                phase_constraints[i] = _phase_constraints(state, phase_sets[i], ph, phase_mu[i])
         # one model object per node (sharing its phase's contacts and costs, which are immutable in a solve)
         running.append(_core.ActionModelCentroidal(state, phase_sets[i], mass, knots.dt, phase_costs[i], GRAVITY))
+        if i in phase_constraints:
+            running[-1].constraints = phase_constraints[i]
         sets.append(phase_sets[i])
         mus.append(phase_mu[i])
     last_phase = sequence[len(sequence) - 1]
@@ -290,9 +309,10 @@ def build(sequence: ContactSequence, robot: str = "talos", dt: float = 0.05, mu:
 
 
 def solve(plan: CentroidalPlan, max_iter: int = 200, rollout: bool = False, solver=None):
-    """Solves the plan with FDDP (or `solver`) from its warm start (see CentroidalPlan.warm_start);
-    returns the solver."""
-    solver = solver or _core.SolverFDDP(plan.problem)
+    """Solves the plan with FDDP, or SolverCSQP when it has hard constraints (or `solver`), from its warm
+    start (see CentroidalPlan.warm_start); returns the solver."""
+    constrained = any(m.nc for m in plan.problem.running_models)
+    solver = solver or (_core.SolverCSQP if constrained else _core.SolverFDDP)(plan.problem)
     xs, us = plan.warm_start(rollout)
     solver.solve(xs, us, max_iter)
     return solver

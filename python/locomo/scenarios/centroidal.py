@@ -129,23 +129,23 @@ def result_summary(plan, solver):
             "feasibility_term": plan.with_feasibility, "dynamics_residual": plan.dynamics_residual(xs, us)}
 
 
-def build_centroidal(name, dt=None, knots=None, feasibility=True):
+def build_centroidal(name, dt=None, knots=None, feasibility=True, constrained=False):
     if knots is not None:
         raise ValueError(f"scenario '{name}' is set by its phase durations: --knots does not apply (use --dt)")
     dt = DT if dt is None else dt
     sequence, _, rollout, terrain = SEQUENCES[name]
-    plan = centroidal.build(sequence(), ROBOT, dt, with_feasibility=feasibility)
+    plan = centroidal.build(sequence(), ROBOT, dt, with_feasibility=feasibility, constrained=constrained)
     xs, us = plan.warm_start(rollout)
     return Scenario(name + ("" if feasibility else "_no_feasibility"), plan.problem, xs, us, max_iter=200, dt=dt,
                     extras=lambda solver: result_extras(plan, solver, terrain),
-                    summary=lambda solver: result_summary(plan, solver))
+                    summary=lambda solver: result_summary(plan, solver), constrained=constrained)
 
 
 def _register(name):
-    def build(dt=None, knots=None, feasibility=True):
-        return build_centroidal(name, dt, knots, feasibility)
+    def build(dt=None, knots=None, feasibility=True, constrained=False):
+        return build_centroidal(name, dt, knots, feasibility, constrained)
 
-    scenario(name, SEQUENCES[name][1] + " (--no-feasibility: without the feasibility cost)")(build)
+    scenario(name, SEQUENCES[name][1] + " (--no-feasibility: without the feasibility cost)", constrained=True)(build)
 
 
 for _name in SEQUENCES:
