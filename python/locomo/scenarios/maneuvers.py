@@ -571,7 +571,8 @@ def astronaut(robot_name="talos", turn=360.0, duration=10.0, dt=0.05, stages=4, 
     Continuation: `stages` problems with turns turn/stages, 2 turn/stages, …, turn, each warm-starting
     the next; the first starts from x0 everywhere and zero torques. final_momentum_weight: after the
     last stage, its momentum weight is raised to this and it is solved again from its solution (1e6:
-    the plan's own states keep L ≤ 1e-6 of the joints' momentum; 1e3 alone leaves ~5e-4).
+    the plan's own states keep L ≤ 1e-6 of the joints' momentum; 1e3 alone leaves ~5e-4 — through
+    the Euler step's own O(dt²) lever on L: the plan is no more accurate for it, docs/maneuvers.md).
     integrator: 'euler' (symplectic) or 'rk4'."""
     if isinstance(turn, bool) or not isinstance(turn, (int, float, np.floating)) or not np.isfinite(turn) \
             or not 0 < abs(turn) <= 1080:
