@@ -4,7 +4,7 @@ import subprocess
 import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-SCRIPTS = ["core_fddp.py", "multibody_nodes.py", "vs_crocoddyl.py", "centroidal.py"]
+SCRIPTS = ["core_fddp.py", "multibody_nodes.py", "vs_crocoddyl.py", "centroidal.py", "constrained.py", "vs_mim_solvers.py"]
 
 if __name__ == "__main__":
     failed = []
