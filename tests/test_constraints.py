@@ -74,6 +74,10 @@ def _contact_nodes(integrator):
     gait = gaits.QuadrupedGait(robots.load("anymal"), integrator=integrator, constrained=True)
     support = gait.support_node(1e-2, gait.feet)
     impulse = gait.touchdown_node(gait.feet[:2], [])
+    # a row that reads the node's Pinocchio workspace (frame placements), not only its data
+    foot = gait.feet[0]
+    support.constraints.add("foot_height", locomo.ResidualFrameTranslation(gait.state, foot, np.zeros(3), gait.nu),
+                            locomo.BoxSet([-np.inf, -np.inf, 0.0], [np.inf, np.inf, np.inf]))
     return gait, support, impulse
 
 

@@ -363,12 +363,14 @@ def test_a_robot_without_joints_is_refused():
 def test_derivatives_hold_with_a_poisoned_workspace():
     """With LOCOMO_POISON_WORKSPACE=1 the per-thread Pinocchio data is overwritten with NaN at the start of
     every node's calc and calcDiff: a residual reading what another node (or its own calc) left there
-    would give NaN and fail these finite-difference tests."""
+    would give NaN and fail these finite-difference tests (hard constraints' rows included: an RK4 node's
+    constraints read its first stage, which its calc left behind the last one)."""
     here = os.path.dirname(__file__)
     env = dict(os.environ, LOCOMO_POISON_WORKSPACE="1")
     out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
                           os.path.join(here, "test_multibody_dynamics.py"),
-                          os.path.join(here, "test_multibody_residuals.py")],
+                          os.path.join(here, "test_multibody_residuals.py"),
+                          os.path.join(here, "test_constraints.py") + "::test_constraint_jacobians_match_finite_differences"],
                          capture_output=True, text=True, env=env, timeout=600)
     assert out.returncode == 0, out.stdout[-3000:]
     assert " passed" in out.stdout.splitlines()[-1]
