@@ -21,6 +21,7 @@ COMMANDS = {
     "feasibility": ("locomo.feasibility.cli", "learn or show the CoM kinematic-feasibility models"),
     "view": ("locomo.viz.cli_view", "a result as a 3D animation in the browser (self-contained HTML)"),
     "plot": ("locomo.viz.cli_plot", "a result's figures as PNG files"),
+    "admm": ("locomo.admm_cli", "ADMM between a centroidal plan and the whole body (thesis ch. 5)"),
 }
 
 SOLVER_NAMES = ("fddp", "ddp", "box-fddp", "box-ddp", "kkt", "csqp")

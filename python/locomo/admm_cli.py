@@ -1,0 +1,90 @@
+"""`locomo admm SCENARIO`: ADMM between the centroidal plan and the whole body (locomo.admm,
+docs/admm.md). Prints one line per iteration, writes OUT/admm_SCENARIO.npz and .json (key
+`residual_history`) and the figures OUT/admm_SCENARIO_residuals.png, OUT/admm_SCENARIO_com_xy.png."""
+import numpy as np
+
+MAX_ITERATIONS = 1000
+
+
+def add_arguments(p):
+    p.add_argument("scenario", help="talos_jump_forward or talos_legs_walk_40cm")
+    p.add_argument("--iterations", type=int, default=10, help="ADMM iterations after the one-way pipeline (default 10)")
+    p.add_argument("--rho-c", type=float, default=1.0, help="CoM penalty ρ_c (default 1)")
+    p.add_argument("--rho-m", type=float, default=1e-2, help="momentum penalty ρ_m (default 1e-2)")
+    p.add_argument("--rho-f", type=float, default=1e-4, help="force penalty ρ_λ (default 1e-4)")
+    p.add_argument("--scale", type=float, default=1e3, help="tracking weights = scale · ρ (default 1e3)")
+    p.add_argument("--dual-init", default="difference", choices=("difference", "centroidal"),
+                   help="Φ_d¹ ← Φ_c − Φ_l (default) or Φ_c")
+    p.add_argument("--adaptive", action="store_true", help="adaptive ρ by residual balancing")
+    p.add_argument("--no-feasibility", action="store_true", help="the first centroidal plan without the feasibility term")
+    p.add_argument("--whole-body-iter", type=int, default=100, help="FDDP iterations per whole-body solve")
+    p.add_argument("--no-plots", action="store_true", help="no PNG figures")
+    p.add_argument("--out", default="results", help="output folder (default: results)")
+
+
+def run(args):
+    from locomo import admm, results, tracking
+    from locomo.cli import CliError
+
+    if args.scenario not in tracking.SCENARIOS:
+        raise CliError(f"unknown scenario '{args.scenario}' (admm knows: {', '.join(tracking.SCENARIOS)})")
+    if not 1 <= args.iterations <= MAX_ITERATIONS:
+        raise CliError(f"--iterations must be in [1, {MAX_ITERATIONS}], got {args.iterations}")
+    if not 1 <= args.whole_body_iter <= 100000:
+        raise CliError(f"--whole-body-iter must be in [1, 100000], got {args.whole_body_iter}")
+    for flag, v in (("--rho-c", args.rho_c), ("--rho-m", args.rho_m), ("--rho-f", args.rho_f), ("--scale", args.scale)):
+        if not (np.isfinite(v) and v > 0):
+            raise CliError(f"{flag} must be > 0 and finite, got {v}")
+    rho = tracking.Penalties(args.rho_c, args.rho_m, args.rho_f, args.scale)
+    seq, robot, dt, height = tracking.scenario(args.scenario)
+    levels = tracking.build_levels(seq, robot, dt, not args.no_feasibility, height, name=args.scenario)
+    print(f"locomo admm {args.scenario}: {levels.centroidal.T} knots of {dt} s, {robot}, {args.iterations} "
+          f"iterations, ρ = ({args.rho_c:g}, {args.rho_m:g}, {args.rho_f:g}) × {args.scale:g}"
+          f"{', adaptive' if args.adaptive else ''}, dual init {args.dual_init}", flush=True)
+    header = admm.summary_table([]).splitlines()[0]
+    printed = [False]
+
+    def show(entry):
+        if not printed[0]:
+            print(header)
+            printed[0] = True
+        print(admm.summary_table([entry]).splitlines()[1], flush=True)
+
+    result = admm.solve(levels, args.iterations, rho, args.dual_init, args.adaptive,
+                        whole_body_iter=args.whole_body_iter, callback=show)
+    one, fin = result.one_way, result.final
+    summary = {
+        "scenario": args.scenario, "robot": robot, "dt": dt, "knots": levels.centroidal.T,
+        "iterations": result.iterations, "rho": [args.rho_c, args.rho_m, args.rho_f], "scale": args.scale,
+        "adaptive": bool(args.adaptive), "dual_init": args.dual_init, "feasibility": not args.no_feasibility,
+        "total_time_s": result.total_time,
+        "one_way": {"com_m": one["com"], "momentum_rel": one["momentum"], "force_N": one["force"]},
+        "final": {"com_m": fin["com"], "momentum_rel": fin["momentum"], "force_N": fin["force"]},
+        "residual_history": result.residual_history,
+    }
+    xs_c, us_c = result.centroidal
+    xs_l, us_l = result.whole_body
+    arrays = {
+        "xs": np.array(xs_l), "us": list(us_l), "centroidal_xs": np.array(xs_c), "centroidal_us": list(us_c),
+        "com_centroidal": result.phi_c.com, "com_whole_body": result.phi_l.com,
+        "momentum_centroidal": result.phi_c.momentum, "momentum_whole_body": result.phi_l.momentum,
+        "com_error_per_knot": fin["com_per_knot"], "momentum_error_per_knot": fin["momentum_per_knot"],
+        "one_way_com_error_per_knot": one["com_per_knot"],
+        "one_way_momentum_error_per_knot": one["momentum_per_knot"],
+        "history_com": np.array([e["com"] for e in result.residual_history]),
+        "history_momentum": np.array([e["momentum"] for e in result.residual_history]),
+        "history_dual": np.array([e["dual"] for e in result.residual_history]),
+    }
+    name = f"admm_{args.scenario}"
+    try:
+        npz, _ = results.save(args.out, name, arrays, summary)
+    except results.ResultsError as e:
+        raise CliError(str(e)) from e
+    print(f"one way: CoM {1e3 * one['com']:.1f} mm, momentum {1e2 * one['momentum']:.2f} %; after "
+          f"{result.iterations} iterations: CoM {1e3 * fin['com']:.1f} mm, momentum {1e2 * fin['momentum']:.2f} % "
+          f"({result.total_time:.1f} s)")
+    if not args.no_plots:
+        for p in admm.plot(result, args.out, name):
+            print(f"wrote {p}")
+    print(f"wrote {npz[:-4]}.npz and .json")
+    return 0
