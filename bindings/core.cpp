@@ -552,6 +552,10 @@ void bind_core(nb::module_& m) {
       .def_rw("alphas", &SolverKKT::alphas)
       .def_rw("th_acceptstep", &SolverKKT::th_acceptstep)
       .def_prop_ro("kkt_residual", &SolverKKT::kkt_residual);
+  nb::class_<SolverBoxKKT, SolverKKT>(m, "SolverBoxKKT",
+                                      "the KKT reference solver with control bounds (projected Newton over the "
+                                      "whole horizon)")
+      .def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a);
   nb::class_<SolverCSQP, Solver>(m, "SolverCSQP",
                                  "stage-wise SQP with an ADMM / Riccati QP for the nodes' hard constraints and "
                                  "control bounds (Jordana et al. 2023, mim-solvers' CSQP)")

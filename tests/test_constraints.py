@@ -352,3 +352,45 @@ def test_cli_solve_constrained(tmp_path):
         assert key in summary
     assert summary["max_friction_ratio"] <= 1 + 1e-6
     assert cli.main(["solve", "cartpole", "--constrained", "--out", str(tmp_path)]) == 2  # no constrained variant
+
+
+# ------------------------------------------------------------------ the box solvers against each other
+def _torque_limited_jump(knots):
+    from locomo import scenarios
+    sc = scenarios.build("anymal_jump", knots=knots)
+    effort = robots.load("anymal").effort_limit[6:]
+    for m in sc.problem.running_models:
+        if m.nu:
+            m.set_control_bounds(-effort, effort)
+    return sc.problem, sc.init_xs, sc.init_us
+
+
+def _force_limited_cartpole():
+    problem, _ = _cartpole_problem()
+    for m in list(problem.running_models) + [problem.terminal_model]:
+        m.constraints = None  # the force bounds only
+    return problem, [], []
+
+
+@pytest.mark.parametrize("make", [_force_limited_cartpole, lambda: _torque_limited_jump(10)], ids=["cartpole", "anymal_jump"])
+def test_box_kkt_box_fddp_and_csqp_agree_on_control_bounds(make):
+    """Box-KKT (projected Newton on the whole horizon), Box-FDDP (projected Newton per node) and CSQP (the
+    bounds as ADMM rows) on the same control-bounded problem: one optimum, with active bounds."""
+    solutions = {}
+    for cls in (locomo.SolverBoxKKT, locomo.SolverBoxFDDP, locomo.SolverCSQP):
+        problem, xs, us = make()
+        solver = cls(problem)
+        if cls is locomo.SolverCSQP:
+            solver.termination_tolerance = 1e-7
+        else:
+            solver.th_stop = 1e-16
+        assert solver.solve(xs, us, 500), (cls.__name__, solver.status_message)
+        solutions[cls.__name__] = solver
+    reference = solutions["SolverBoxKKT"]
+    bounds_hit = sum(int(np.sum((np.abs(u - m.u_ub) < 1e-9) | (np.abs(u - m.u_lb) < 1e-9)))
+                     for u, m in zip(reference.us, reference.problem.running_models) if m.nu)
+    assert bounds_hit > 0
+    for name, solver in solutions.items():
+        assert solver.cost == pytest.approx(reference.cost, rel=1e-8), name
+        gap = max(np.abs(np.asarray(a) - np.asarray(b)).max() for a, b in zip(solver.us, reference.us) if len(a))
+        assert gap < 1e-4, (name, gap)

@@ -855,7 +855,7 @@ bool SolverDDP::solveImpl(const std::vector<VectorXd>& init_xs, const std::vecto
 }
 
 // ---------------------------------------------------------------- KKT
-SolverKKT::SolverKKT(std::shared_ptr<ShootingProblem> problem) : Solver(std::move(problem)) {
+SolverKKT::SolverKKT(std::shared_ptr<ShootingProblem> problem, bool box) : Solver(std::move(problem)), box_(box) {
   for (int i = 0; i < 10; ++i) alphas.push_back(std::pow(0.5, i));
   fitToProblem();
 }
@@ -879,6 +879,11 @@ bool SolverKKT::solveImpl(const std::vector<VectorXd>& init_xs, const std::vecto
   const std::size_t T = problem_->T();
   const auto& models = problem_->running_models();
   const auto& datas = problem_->running_datas();
+  auto project = [&](std::size_t t, VectorXd& u) {
+    if (box_ && models[t]->has_control_bounds()) u = u.cwiseMax(models[t]->u_lb()).cwiseMin(models[t]->u_ub());
+  };
+  for (std::size_t t = 0; t < T; ++t) project(t, us_[t]);  // a warm start outside the bounds starts on them
+  for (auto& l : lambdas_) l.setZero();
   // variable layout: [δx₀ … δx_N, δu₀ … δu_{N−1}], then multipliers [λ₀ … λ_N]
   std::vector<long> xoff(T + 1), uoff(T), coff(T + 1);
   long n = 0;
@@ -901,7 +906,7 @@ bool SolverKKT::solveImpl(const std::vector<VectorXd>& init_xs, const std::vecto
   timings_ = SolverTimings();
   notifyStart();
   Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
-  VectorXd rhs(n + m), sol(n + m);
+  VectorXd rhs(n + m), sol(n + m);  // sol: then the multipliers of the held controls (box)
   while (true) {
     {
       ScopedTimer timer(timings_.calc);
@@ -948,17 +953,80 @@ bool SolverKKT::solveImpl(const std::vector<VectorXd>& init_xs, const std::vecto
     rhs.segment(n, fs_[0].size()) = fs_[0];
     if (reg_ > 0.)
       for (long i = 0; i < n; ++i) trip.emplace_back(i, i, reg_);
-    Eigen::SparseMatrix<double> KKT(n + m, n + m);
-    KKT.setFromTriplets(trip.begin(), trip.end());
-    lu.compute(KKT);
-    if (lu.info() != Eigen::Success) {
-      finish(SolverStatus::non_finite, "KKT matrix is singular");
-      return false;
-    }
-    sol = lu.solve(rhs);
-    if (!sol.allFinite()) {
-      finish(SolverStatus::non_finite, "KKT solve produced non-finite values");
-      return false;
+    // box: the QP with the bounds, by a primal active set over the whole horizon. Held controls get rows
+    // δu_i = bound − u_i with their own multipliers ν after the dynamics'; a held control whose ν says the
+    // QP gradient points inwards is released, a free one whose step leaves its bounds is held, until
+    // neither happens (each pass one sparse LU solve).
+    struct Held {
+      long var;
+      std::size_t t;
+      long i;
+      bool lower;
+    };
+    std::vector<Held> held;
+    if (box_)
+      for (std::size_t t = 0; t < T; ++t) {
+        if (!models[t]->has_control_bounds()) continue;
+        const ActionData& d = *datas[t];
+        // reduced gradient ℓu + Fuᵀ V'x with the last solve's multipliers (its rows δx' − Fx δx − Fu δu = f̄
+        // make them −V'x)
+        const VectorXd gu = d.Lu - d.Fu.transpose() * lambdas_[t + 1];
+        for (long i = 0; i < long(us_[t].size()); ++i) {
+          const double u = us_[t][i];
+          if (u <= models[t]->u_lb()[i] && gu[i] > 0.) held.push_back({uoff[t] + i, t, i, true});
+          else if (u >= models[t]->u_ub()[i] && gu[i] < 0.) held.push_back({uoff[t] + i, t, i, false});
+        }
+      }
+    for (int pass = 0;; ++pass) {
+      const long nh = long(held.size());
+      std::vector<Eigen::Triplet<double>> all = trip;
+      VectorXd full(n + m + nh);
+      full.head(n + m) = rhs.head(n + m);
+      for (long k = 0; k < nh; ++k) {
+        const Held& h = held[std::size_t(k)];
+        all.emplace_back(n + m + k, h.var, 1.);
+        all.emplace_back(h.var, n + m + k, 1.);
+        const auto& model = *models[h.t];
+        full[n + m + k] = (h.lower ? model.u_lb()[h.i] : model.u_ub()[h.i]) - us_[h.t][h.i];
+      }
+      Eigen::SparseMatrix<double> KKT(n + m + nh, n + m + nh);
+      KKT.setFromTriplets(all.begin(), all.end());
+      lu.compute(KKT);
+      if (lu.info() != Eigen::Success) {
+        finish(SolverStatus::non_finite, "KKT matrix is singular");
+        return false;
+      }
+      sol = lu.solve(full);
+      if (!sol.allFinite()) {
+        finish(SolverStatus::non_finite, "KKT solve produced non-finite values");
+        return false;
+      }
+      if (!box_ || pass >= 100) break;
+      bool changed = false;
+      std::vector<Held> next;
+      std::vector<bool> is_held(std::size_t(n), false);
+      for (long k = 0; k < nh; ++k) {  // QP gradient on u_i = −ν_i: ≥ 0 at a lower bound, ≤ 0 at an upper one
+        const Held& h = held[std::size_t(k)];
+        const double nu = sol[n + m + k];
+        if ((h.lower && nu > 0.) || (!h.lower && nu < 0.)) {
+          changed = true;
+        } else {
+          next.push_back(h);
+          is_held[std::size_t(h.var)] = true;
+        }
+      }
+      for (std::size_t t = 0; t < T; ++t) {
+        if (!models[t]->has_control_bounds()) continue;
+        for (long i = 0; i < long(us_[t].size()); ++i) {
+          const long var = uoff[t] + i;
+          if (is_held[std::size_t(var)]) continue;
+          const double u = us_[t][i] + sol[var];
+          if (u < models[t]->u_lb()[i] - 1e-12) next.push_back({var, t, i, true}), changed = true;
+          else if (u > models[t]->u_ub()[i] + 1e-12) next.push_back({var, t, i, false}), changed = true;
+        }
+      }
+      if (!changed) break;
+      held.swap(next);
     }
     for (std::size_t t = 0; t <= T; ++t) lambdas_[t] = sol.segment(n + coff[t], fs_[t].size());
     // stop: squared ∞-norm of the Newton step (zero exactly at a KKT point)
@@ -1013,7 +1081,10 @@ bool SolverKKT::solveImpl(const std::vector<VectorXd>& init_xs, const std::vecto
           xs_try_[t].resize(xs_[t].size());
           state->integrate(xs_[t], alpha * sol.segment(xoff[t], fs_[t].size()), xs_try_[t]);
         }
-        for (std::size_t t = 0; t < T; ++t) us_try_[t] = us_[t] + alpha * sol.segment(uoff[t], us_[t].size());
+        for (std::size_t t = 0; t < T; ++t) {
+          us_try_[t] = us_[t] + alpha * sol.segment(uoff[t], us_[t].size());
+          project(t, us_try_[t]);  // projected line search (box)
+        }
         double cost_try;
         {
           ScopedTimer timer(timings_.forward);

@@ -24,7 +24,7 @@ COMMANDS = {
     "admm": ("locomo.admm_cli", "ADMM between a centroidal plan and the whole body (thesis ch. 5)"),
 }
 
-SOLVER_NAMES = ("fddp", "ddp", "box-fddp", "box-ddp", "kkt", "csqp")
+SOLVER_NAMES = ("fddp", "ddp", "box-fddp", "box-ddp", "kkt", "box-kkt", "csqp")
 MAX_THREADS = 256        # ShootingProblem.nthreads accepts no more
 MAX_ITERATIONS = 100000  # an iteration budget beyond this is a typo, not a plan
 MAX_NODES = 200000       # ~ tens of GB for a legged robot: refuse before allocating
@@ -37,7 +37,8 @@ class CliError(Exception):
 def solver_class(name):
     import locomo
     return {"fddp": locomo.SolverFDDP, "ddp": locomo.SolverDDP, "box-fddp": locomo.SolverBoxFDDP,
-            "box-ddp": locomo.SolverBoxDDP, "kkt": locomo.SolverKKT, "csqp": locomo.SolverCSQP}[name]
+            "box-ddp": locomo.SolverBoxDDP, "kkt": locomo.SolverKKT, "box-kkt": locomo.SolverBoxKKT,
+            "csqp": locomo.SolverCSQP}[name]
 
 
 def add_arguments(p, command):

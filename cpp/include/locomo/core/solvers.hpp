@@ -274,10 +274,16 @@ class SolverBoxFDDP : public SolverDDP {
 /// Newton on the KKT conditions of the whole horizon:
 ///   min Σ ½[δx;δu]ᵀ∇²ℓ[δx;δu] + ∇ℓᵀ[δx;δu]  s.t.  δx₀ = f̄₀, δxᵢ₊₁ = Fxᵢ δxᵢ + Fuᵢ δuᵢ + f̄ᵢ₊₁,
 /// one sparse LU solve per iteration, then a line search on an ℓ1 merit function. The reference the
-/// other solvers are tested against. It allocates (sparse factorization) and ignores control bounds.
+/// other solvers are tested against. It allocates (sparse factorization) and ignores control bounds;
+/// SolverBoxKKT respects them.
 class SolverKKT : public Solver {
  public:
-  explicit SolverKKT(std::shared_ptr<ShootingProblem> problem);
+  explicit SolverKKT(std::shared_ptr<ShootingProblem> problem, bool box = false);
+  /// Respects the control bounds: projected Newton over the whole horizon (thesis Tab. 4.4; Tassa,
+  /// Mansard, Todorov 2014 on the full KKT system): controls on a bound whose reduced gradient
+  /// ℓu + Fuᵀλ' pushes outwards are held there (δu = 0 rows), the others take the Newton step, and the
+  /// line search projects the trial controls onto the bounds.
+  bool box() const { return box_; }
   /// Multipliers of the dynamics constraints (co-states), one per node.
   const std::vector<VectorXd>& lambdas() const { return lambdas_; }
   /// ‖KKT residual‖∞ at the last linearization.
@@ -299,6 +305,12 @@ class SolverKKT : public Solver {
   std::vector<VectorXd> lambdas_, xs_try_, us_try_;
   double kkt_residual_ = 0., merit_mu_ = 0.;
   int grad_sign_ = 1;
+  bool box_ = false;
+};
+
+class SolverBoxKKT : public SolverKKT {
+ public:
+  explicit SolverBoxKKT(std::shared_ptr<ShootingProblem> problem) : SolverKKT(std::move(problem), true) {}
 };
 
 }  // namespace locomo
