@@ -75,7 +75,9 @@ def walk_sequence(stride=0.4, steps=3, start=0.3, single=0.45, double=0.15, end=
 SCENARIOS = {
     "talos_jump_forward": (jump_sequence, "talos_legs", 0.03, 0.05,
                            "talos_legs jumps 30 cm forward (0.6 s ground, 0.3 s flight, 0.6 s landed)"),
-    "talos_legs_walk_40cm": (walk_sequence, "talos_legs", 0.03, 0.08,
+    # at 0.03 s the whole body's discrete momentum A_g(q') v' drifts from the forces' impulse by up to
+    # 4 kg m/s per knot at lift-off and touchdown, which no centroidal plan can follow (docs/admm.md)
+    "talos_legs_walk_40cm": (walk_sequence, "talos_legs", 0.01, 0.08,
                              "talos_legs walks 3 steps with a 40-cm stride"),
 }
 
@@ -310,9 +312,12 @@ class CentroidalLevel:
 
 # ---------------------------------------------------------------------------------------------- whole body
 def _swing_arc(start, end, s, height):
-    """Foot position at s ∈ [0, 1] from start to end with a parabolic bump of `height`."""
-    p = (1 - s) * np.asarray(start) + s * np.asarray(end)
-    p[2] += 4 * height * s * (1 - s)
+    """Foot position at s ∈ [0, 1] from start to end, up by `height` at s = ½, with zero velocity at both
+    ends (smoothstep 3s² − 2s³ along the step, 16 s² (1 − s)² up): a foot that lands at rest needs no
+    impulse, which the centroidal model does not have."""
+    a = 3 * s ** 2 - 2 * s ** 3
+    p = (1 - a) * np.asarray(start, dtype=float) + a * np.asarray(end, dtype=float)
+    p[2] += 16 * height * s ** 2 * (1 - s) ** 2
     return p
 
 
@@ -320,8 +325,9 @@ class WholeBodyLevel:
     """The whole-body problem of a sequence on its knots, tracking Φ node by node (see module doc)."""
 
     def __init__(self, sequence, robot_name="talos_legs", dt=0.03, weights=WholeBodyWeights(), swing_height=0.05,
-                 mu=0.7):
+                 mu=0.7, impulses=True):
         self.sequence, self.dt, self.weights = sequence, float(dt), weights
+        self.impulses = bool(impulses)
         self.robot = robots.load(robot_name)
         self.robot_name = robot_name
         b = gaits.BipedGait(self.robot, mu=mu, foot_size=tuple(2 * np.asarray(SOLE_HALF_SIZE)))
@@ -361,7 +367,7 @@ class WholeBodyLevel:
             support = [f for f in b.feet if f in ph.frames]
             if t > 0 and phases[t - 1] != i:
                 landing = [f for f in support if f not in sequence[int(phases[t - 1])].frames]
-                if landing:
+                if landing and self.impulses:
                     targets = [gaits.FootTarget(f, ph.contact(f).position) for f in landing]
                     self.touchdowns.append(len(nodes))
                     nodes.append(self._touchdown(landing, targets))
@@ -499,15 +505,18 @@ class Levels:
 
 
 def build_levels(sequence, robot_name="talos_legs", dt=0.03, with_feasibility=True, swing_height=0.05,
-                 centroidal_costs=CentroidalCosts(), whole_body_weights=WholeBodyWeights(), name=""):
-    """Both levels of `sequence` on its knots at dt; the centroidal x0 = the whole body's CoM at rest."""
+                 centroidal_costs=CentroidalCosts(), whole_body_weights=WholeBodyWeights(), name="",
+                 impulses=True):
+    """Both levels of `sequence` on its knots at dt; the centroidal x0 = the whole body's CoM at rest.
+    impulses=False: no touchdown impulse node (the landing foot's contact forces stop it, which the
+    centroidal model sees; an impulse changes the momentum without any force it has)."""
     if not isinstance(sequence, ContactSequence):
         raise TypeError(f"sequence must be a locomo.contacts.ContactSequence, got {type(sequence).__name__}")
     if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be > 0 and finite, got {dt!r}")
     if robots.info(robot_name).kind != "biped":
         raise ValueError(f"the whole-body level builds biped gaits: {robot_name!r} is not a biped")
-    wb = WholeBodyLevel(sequence, robot_name, dt, whole_body_weights, swing_height)
+    wb = WholeBodyLevel(sequence, robot_name, dt, whole_body_weights, swing_height, impulses=impulses)
     last = sequence[len(sequence) - 1]
     feet = [c.position for c in last.contacts]
     height = wb.com0[2] - np.mean([c.position[2] for c in sequence[0].contacts])
