@@ -67,6 +67,8 @@ def test_mismatch_of_the_result_is_the_last_entry(result):
     (dict(rho=tracking.Penalties(force=float("nan"))), "penalty force must be > 0"),
     (dict(rho=(1, 1e-2, 1e-4)), "rho must be a locomo.tracking.Penalties"),
     (dict(tolerance=(1e-3, 0.0, 1.0)), "tolerance must be"),
+    (dict(whole_body_stop=0.0), "whole_body_stop must be > 0"),
+    (dict(whole_body_stop=float("inf")), "whole_body_stop must be > 0"),
 ])
 def test_bad_arguments(kwargs, message):
     with pytest.raises(ValueError, match=message):
@@ -103,6 +105,7 @@ def test_cli_writes_residual_history(tmp_path, capsys):
     (["admm", "talos_jump_forward", "--iterations", "0"], "--iterations must be in"),
     (["admm", "talos_jump_forward", "--rho-c", "-1"], "--rho-c must be > 0"),
     (["admm", "talos_jump_forward", "--rho-m", "nan"], "--rho-m must be > 0"),
+    (["admm", "talos_jump_forward", "--whole-body-stop", "-1"], "--whole-body-stop must be > 0"),
 ])
 def test_cli_bad_input(argv, message, capsys):
     assert main(argv) == 2

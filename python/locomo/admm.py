@@ -75,7 +75,8 @@ def _rescale(phi: Phi, factors):
 
 def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init: str = "difference",
           adaptive: bool = False, tolerance=None, centroidal_iter: int = 100, whole_body_iter: int = 100,
-          callback=None, balance_mu: float = 10.0, balance_tau: float = 2.0) -> ADMMResult:
+          callback=None, balance_mu: float = 10.0, balance_tau: float = 2.0,
+          whole_body_stop=None) -> ADMMResult:
     """Runs ADMM on `levels` (tracking.build_levels, or a scenario name of tracking.SCENARIOS).
 
     iterations: the ADMM iterations after the one-way initialization (≥ 1). tolerance: None (run them
@@ -83,7 +84,8 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
     the dual residual are under it. residual_history entries: iteration, com (max ‖c_c − c_l‖ over the
     knots, m), momentum (max ‖h_c − h_l‖ over the peak ‖h_c‖), force (max ‖λ_c − λ_l‖, N), primal (the
     three Frobenius norms), dual (ρ-weighted ‖Φ_l^k − Φ_l^{k−1}‖), both costs, each solve's time (s) and
-    iterations, rho. callback(entry) after each iteration."""
+    iterations, rho. callback(entry) after each iteration. whole_body_stop: the whole-body FDDP's
+    stopping threshold (th_stop; default its 1e-9): looser, inexact solves are cheaper from the warm start."""
     if isinstance(levels, str):
         seq, robot, dt, height = tracking.scenario(levels)
         levels = tracking.build_levels(seq, robot, dt, True, height, name=levels)
@@ -103,6 +105,11 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
             raise ValueError(f"tolerance must be (com, momentum, dual) > 0, got {tolerance!r}")
     if not (balance_mu > 1 and balance_tau > 1):
         raise ValueError("balance_mu and balance_tau must be > 1")
+    if whole_body_stop is not None:
+        if isinstance(whole_body_stop, bool) or not isinstance(whole_body_stop, (int, float)) \
+                or not (np.isfinite(whole_body_stop) and whole_body_stop > 0):
+            raise ValueError(f"whole_body_stop must be > 0 and finite, got {whole_body_stop!r}")
+        levels.whole_body.solver.th_stop = float(whole_body_stop)
 
     ce, wb = levels.centroidal, levels.whole_body
     penalties = np.array([rho.com, rho.momentum, rho.force])

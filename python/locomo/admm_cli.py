@@ -18,6 +18,8 @@ def add_arguments(p):
     p.add_argument("--adaptive", action="store_true", help="adaptive ρ by residual balancing")
     p.add_argument("--no-feasibility", action="store_true", help="the first centroidal plan without the feasibility term")
     p.add_argument("--whole-body-iter", type=int, default=100, help="FDDP iterations per whole-body solve")
+    p.add_argument("--whole-body-stop", type=float, default=None,
+                   help="whole-body FDDP stopping threshold (default 1e-9; e.g. 1e-4: cheaper, inexact)")
     p.add_argument("--no-plots", action="store_true", help="no PNG figures")
     p.add_argument("--out", default="results", help="output folder (default: results)")
 
@@ -35,6 +37,8 @@ def run(args):
     for flag, v in (("--rho-c", args.rho_c), ("--rho-m", args.rho_m), ("--rho-f", args.rho_f), ("--scale", args.scale)):
         if not (np.isfinite(v) and v > 0):
             raise CliError(f"{flag} must be > 0 and finite, got {v}")
+    if args.whole_body_stop is not None and not (np.isfinite(args.whole_body_stop) and args.whole_body_stop > 0):
+        raise CliError(f"--whole-body-stop must be > 0 and finite, got {args.whole_body_stop}")
     rho = tracking.Penalties(args.rho_c, args.rho_m, args.rho_f, args.scale)
     seq, robot, dt, height = tracking.scenario(args.scenario)
     levels = tracking.build_levels(seq, robot, dt, not args.no_feasibility, height, name=args.scenario)
@@ -51,7 +55,7 @@ def run(args):
         print(admm.summary_table([entry]).splitlines()[1], flush=True)
 
     result = admm.solve(levels, args.iterations, rho, args.dual_init, args.adaptive,
-                        whole_body_iter=args.whole_body_iter, callback=show)
+                        whole_body_iter=args.whole_body_iter, callback=show, whole_body_stop=args.whole_body_stop)
     one, fin = result.one_way, result.final
     summary = {
         "scenario": args.scenario, "robot": robot, "dt": dt, "knots": levels.centroidal.T,
