@@ -87,7 +87,8 @@ def main():
         for k, v in r["one_way"].items():
             print(f"one way {k}: CoM {1e3 * v['com_m']:.1f} mm, momentum {1e2 * v['momentum_rel']:.1f} %")
         t = r["ten"]
-        print(f"10 iterations: CoM {1e3 * t['final']['com_m']:.1f} mm, momentum {1e2 * t['final']['momentum_rel']:.2f} %"
+        print(f"10 iterations: CoM {1e3 * t['final']['com_m']:.1f} mm, "
+              f"momentum {1e2 * t['final']['momentum_rel']:.2f} %"
               f" (one way {1e3 * t['one_way']['com_m']:.1f} mm, {1e2 * t['one_way']['momentum_rel']:.1f} %); "
               f"{t['total_time_s']:.1f} s: centroidal {t['centroidal_time_s']:.2f} s, whole body "
               f"{t['whole_body_time_s']:.2f} s; whole-body iterations {t['whole_body_iterations']}")

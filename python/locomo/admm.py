@@ -65,10 +65,6 @@ def _check_int(name, value, low):
         raise ValueError(f"{name} must be an integer ≥ {low}, got {value!r}")
 
 
-def _component(phi: Phi, i):
-    return (phi.com, phi.momentum, phi.forces)[i]
-
-
 def _rescale(phi: Phi, factors):
     return phi.scaled(factors)
 

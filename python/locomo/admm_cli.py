@@ -16,7 +16,8 @@ def add_arguments(p):
     p.add_argument("--dual-init", default="difference", choices=("difference", "centroidal"),
                    help="Φ_d¹ ← Φ_c − Φ_l (default) or Φ_c")
     p.add_argument("--adaptive", action="store_true", help="adaptive ρ by residual balancing")
-    p.add_argument("--no-feasibility", action="store_true", help="the first centroidal plan without the feasibility term")
+    p.add_argument("--no-feasibility", action="store_true",
+                   help="the first centroidal plan without the feasibility term")
     p.add_argument("--whole-body-iter", type=int, default=100, help="FDDP iterations per whole-body solve")
     p.add_argument("--whole-body-stop", type=float, default=None,
                    help="whole-body FDDP stopping threshold (default 1e-9; e.g. 1e-4: cheaper, inexact)")

@@ -23,7 +23,7 @@ touchdown's impulse) and at the terminal state; its forces are those of that run
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -357,10 +357,6 @@ class WholeBodyLevel:
             first_pos = nxt if nxt is not None else feet0[f]
             placement[f] = [p if p is not None else first_pos for p in placement[f]]
         nodes, self.node_of_knot, self.touchdowns = [], [], []
-        t_in_phase = np.zeros(self.T)
-        counts = np.bincount(phases, minlength=len(sequence))
-        for t, i in enumerate(phases):
-            t_in_phase[t] = t - np.searchsorted(phases, i)
         self.tracking = []   # per running knot t: the node's CostSum
         for t, i in enumerate(phases):
             ph = sequence[int(i)]
