@@ -82,7 +82,7 @@ def test_bad_scenario_and_levels():
         admm.solve(42)
     with pytest.raises(ValueError, match="dt must be > 0"):
         tracking.build_levels(tracking.walk_sequence(steps=1), "talos_legs", -0.03)
-    with pytest.raises(ValueError, match="not a biped"):
+    with pytest.raises(ValueError, match="has contacts on anymal's feet"):
         tracking.build_levels(tracking.walk_sequence(steps=1), "anymal", 0.03)
 
 
@@ -111,3 +111,13 @@ def test_cli_bad_input(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_anymal_jump_point_contacts():
+    # measured (50 knots of 0.02 s, 3 iterations): one way 1.3 mm, 2.3 %; ADMM 1.5 mm, 2.2 %
+    r = admm.solve("anymal_jump", iterations=3)
+    assert r.levels.whole_body.dim == 3
+    assert all(len(f) in (0, 12) for f in r.phi_l.forces)
+    assert max(np.max(r.phi_c.com[:, 2]) - r.phi_c.com[0, 2], 0) > 0.05   # it does leave the ground
+    assert r.final["com"] < 4e-3 and r.final["momentum"] < 0.04
+    assert r.final["momentum"] <= 1.05 * r.one_way["momentum"]

@@ -22,6 +22,7 @@ touchdown's impulse) and at the terminal state; its forces are those of that run
 """
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -71,6 +72,19 @@ def walk_sequence(stride=0.4, steps=3, start=0.3, single=0.45, double=0.15, end=
     return ContactSequence(phases)
 
 
+@functools.lru_cache(maxsize=1)
+def _anymal_feet():
+    b = gaits.QuadrupedGait(robots.load("anymal"))
+    return {f: np.array(p) for f, p in b.foot_positions(b.x_default).items()}
+
+
+def anymal_jump_sequence(length=0.2, ground=0.4, flight=0.2, landed=0.4, mu=0.7):
+    """ANYmal's four feet (point contacts) push off, fly `flight` s, land `length` m forward."""
+    feet = _anymal_feet()
+    four = lambda dx: [Contact(f, (np.eye(3), p + [dx, 0.0, 0.0]), "3d", mu) for f, p in feet.items()]  # noqa: E731
+    return ContactSequence([Phase(ground, four(0.0)), Phase(flight, []), Phase(landed, four(length))])
+
+
 # name → (sequence builder, robot, dt, swing height, description)
 SCENARIOS = {
     "talos_jump_forward": (jump_sequence, "talos_legs", 0.03, 0.05,
@@ -79,6 +93,8 @@ SCENARIOS = {
     # 4 kg m/s per knot at lift-off and touchdown, which no centroidal plan can follow (docs/admm.md)
     "talos_legs_walk_40cm": (walk_sequence, "talos_legs", 0.01, 0.08,
                              "talos_legs walks 3 steps with a 40-cm stride"),
+    "anymal_jump": (anymal_jump_sequence, "anymal", 0.02, 0.05,
+                    "ANYmal jumps 20 cm forward (0.4 s ground, 0.2 s flight, 0.4 s landed)"),
 }
 
 
@@ -213,7 +229,7 @@ class CentroidalLevel:
         gmms = {}
         if with_feasibility:
             shift = [0.0, 0.0, 0.0]
-            if com_height is not None and robot_name != "talos":
+            if com_height is not None and robot_name == "talos_legs":
                 shift = [0.0, 0.0, com_height - centroidal.com_height("talos")]
             gmms = {f: _feasibility_gmm(robot_name, f, shift) for f in sequence.frames}
         self.with_feasibility = with_feasibility
@@ -330,7 +346,12 @@ class WholeBodyLevel:
         self.impulses = bool(impulses)
         self.robot = robots.load(robot_name)
         self.robot_name = robot_name
-        b = gaits.BipedGait(self.robot, mu=mu, foot_size=tuple(2 * np.asarray(SOLE_HALF_SIZE)))
+        if robots.info(robot_name).kind == "biped":
+            b = gaits.BipedGait(self.robot, mu=mu, foot_size=tuple(2 * np.asarray(SOLE_HALF_SIZE)))
+            self.dim = 6   # world-aligned force and torque per sole
+        else:
+            b = gaits.QuadrupedGait(self.robot, mu=mu)
+            self.dim = 3   # world-aligned force per point foot
         self.builder = b
         self.state, self.nu = b.state, b.nu
         self.mass = float(self.robot.mass)
@@ -417,11 +438,17 @@ class WholeBodyLevel:
         if not terminal:
             for foot in support:
                 costs.add(f"track_force_{foot}", locomo.ResidualContactForce(self.state, f"{foot}_contact",
-                                                                             np.zeros(6), nu), 0.0)
-                cone = locomo.WrenchCone(b.surface_rotation, b.mu, b.foot_half_size)
-                costs.add(f"{foot}_wrenchCone",
-                          locomo.ResidualContactWrenchCone(self.state, f"{foot}_contact", cone, nu),
-                          w.wrench_cone, locomo.ActivationQuadraticBarrier(cone.lb, cone.ub))
+                                                                             np.zeros(self.dim), nu), 0.0)
+                if self.dim == 6:
+                    cone = locomo.WrenchCone(b.surface_rotation, b.mu, b.foot_half_size)
+                    costs.add(f"{foot}_wrenchCone",
+                              locomo.ResidualContactWrenchCone(self.state, f"{foot}_contact", cone, nu),
+                              w.wrench_cone, locomo.ActivationQuadraticBarrier(cone.lb, cone.ub))
+                else:
+                    cone = locomo.FrictionCone(b.surface_rotation, b.mu, 4, False)
+                    costs.add(f"{foot}_frictionCone",
+                              locomo.ResidualContactFrictionCone(self.state, f"{foot}_contact", cone, nu),
+                              w.wrench_cone, locomo.ActivationQuadraticBarrier(cone.lb, cone.ub))
             costs.add("ctrlReg", locomo.ResidualControl(self.state, np.zeros(nu)), w.control)
         for target in swing:
             costs.add(f"{target.foot}_footTrack", b.foot_residual(target, nu), w.swing_foot)
@@ -454,7 +481,8 @@ class WholeBodyLevel:
                 for foot in self.support[t]:
                     o = cs.offset(foot)
                     c.set_weight(f"track_force_{foot}", rho[2])
-                    c[f"track_force_{foot}"].residual.reference = np.asarray(target.forces[t][o:o + 6], dtype=float)
+                    c[f"track_force_{foot}"].residual.reference = np.asarray(target.forces[t][o:o + self.dim],
+                                                                                 dtype=float)
 
     def warm_start(self):
         xs = [self.x0] * (self.problem.T + 1)
@@ -487,7 +515,7 @@ class WholeBodyLevel:
                 for k, name in enumerate(names):
                     foot = name[:-len("_contact")]
                     o = cs.offset(foot)
-                    u[o:o + 6] = stacked[6 * k:6 * k + 6]
+                    u[o:o + self.dim] = stacked[self.dim * k:self.dim * (k + 1)]
             forces.append(u)
         return Phi(com, h, forces)
 
@@ -510,8 +538,11 @@ def build_levels(sequence, robot_name="talos_legs", dt=0.03, with_feasibility=Tr
         raise TypeError(f"sequence must be a locomo.contacts.ContactSequence, got {type(sequence).__name__}")
     if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be > 0 and finite, got {dt!r}")
-    if robots.info(robot_name).kind != "biped":
-        raise ValueError(f"the whole-body level builds biped gaits: {robot_name!r} is not a biped")
+    robots.info(robot_name)  # ValueError naming the known robots
+    others = [f for f in sequence.frames if f not in robots.feet(robot_name)]
+    if others:
+        raise ValueError(f"the whole-body level has contacts on {robot_name}'s feet "
+                         f"({', '.join(robots.feet(robot_name))}) only, not on {', '.join(others)}")
     wb = WholeBodyLevel(sequence, robot_name, dt, whole_body_weights, swing_height, impulses=impulses)
     last = sequence[len(sequence) - 1]
     feet = [c.position for c in last.contacts]
