@@ -172,6 +172,20 @@ def test_torque_limited_plan(trot_plan):
     assert ctrl.solver_class is locomo.SolverBoxFDDP
 
 
+def test_constrained_jump_stands_under_mpc():
+    """--constrained: the hard-constrained plan (SolverCSQP) within the torque and friction limits; the
+    ANYmal jump, whose published plan falls under MPC, then lands and stands (final base error < 3 cm)."""
+    from locomo import sim
+    from locomo.sim import mpc
+
+    plan = sim_plan.solve_scenario("anymal_jump", constrained=True)
+    assert plan.torque_limits and plan.solver.status == "converged", plan.solver.status_message
+    assert isinstance(plan.solver, locomo.SolverCSQP) and plan.solver.constraint_violation <= 1e-6
+    assert mpc.MPC(plan, sim_model.build("anymal", plan.xs[0]), 0.1).solver_class is locomo.SolverBoxFDDP
+    _, report = sim.simulate(plan, "mpc")
+    assert not report["fell"] and report["final_base_error_m"] < 0.03, report
+
+
 def test_open_loop_trot_falls(trot_plan):
     _, summary = sim_run.simulate(trot_plan, "open-loop", duration=trot_plan.duration + 0.5)
     assert summary["fell"]

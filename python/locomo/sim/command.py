@@ -12,12 +12,15 @@ def add_arguments(p):
     p.add_argument("--duration", type=float, default=None, help="seconds to simulate (default: the plan + 1 s)")
     p.add_argument("--torque-limits", action="store_true",
                    help="plan (and MPC) with the effort limits as control bounds (Box-FDDP)")
+    p.add_argument("--constrained", action="store_true",
+                   help="plan with hard torque limits, friction cones, CoP and joint limits (SolverCSQP); "
+                        "MPC with the torque limits")
     p.add_argument("--out", default="results", help="output folder (default: results)")
     p.add_argument("--no-plots", action="store_true", help="no PNG plots")
     p.add_argument("--gif", action="store_true", help="also render a GIF (needs off-screen OpenGL: EGL)")
 
 
-def load_plan(target, torque_limits=False):
+def load_plan(target, torque_limits=False, constrained=False):
     """A Plan from a scenario name or a results file (its xs, us and, when stored, gains K)."""
     import numpy as np
 
@@ -29,7 +32,7 @@ def load_plan(target, torque_limits=False):
     is_file = target.endswith((".npz", ".json")) or os.sep in target
     try:
         if not is_file:
-            return sim_plan.solve_scenario(target, torque_limits=torque_limits)
+            return sim_plan.solve_scenario(target, torque_limits=torque_limits, constrained=constrained)
         arrays, summary = results.load(target)
         if summary.get("kind") == "simulated":
             raise CliError(f"'{target}' is a simulation's result, not a plan: give the `locomo solve` "
@@ -38,7 +41,8 @@ def load_plan(target, torque_limits=False):
         if not name:
             raise CliError(f"'{target}' names no scenario (its JSON summary is missing)")
         plan = sim_plan.solve_scenario(name, dt=summary.get("dt"), xs=arrays["xs"], us=arrays["us"],
-                                       torque_limits=torque_limits)
+                                       torque_limits=torque_limits,
+                                       constrained=constrained or bool(summary.get("constrained", False)))
         plan.xs = [np.asarray(x) for x in arrays["xs"]]
         plan.us = [np.asarray(u) for u in arrays["us"]]
         if "K" in arrays:
@@ -60,13 +64,14 @@ def run(args):
 
     if args.duration is not None and not (np.isfinite(args.duration) and 0 < args.duration <= MAX_DURATION_S):
         raise CliError(f"--duration must be in (0, {MAX_DURATION_S:g}] s, got {args.duration}")
-    plan = load_plan(args.target, args.torque_limits)
+    plan = load_plan(args.target, args.torque_limits, args.constrained)
     print(f"locomo simulate {plan.name}: plan {plan.duration:.2f} s, controller {args.controller}", flush=True)
     try:
         arrays, summary = sim_run.simulate(plan, args.controller, args.duration)
     except ValueError as e:
         raise CliError(str(e).splitlines()[0]) from e
-    stem = f"{plan.name}_sim_{args.controller}" + ("_torque_limited" if args.torque_limits else "")
+    stem = f"{plan.name}_sim_{args.controller}" + ("_constrained" if args.constrained else
+                                                   "_torque_limited" if args.torque_limits else "")
     try:
         npz, _ = results.save(args.out, stem, arrays, summary)
     except results.ResultsError as e:

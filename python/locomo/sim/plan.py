@@ -123,9 +123,12 @@ def bound_torques(models, actuation):
             m.set_control_bounds(lb, ub)
 
 
-def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None, torque_limits=False):
+def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None, torque_limits=False,
+                   constrained=False):
     """Builds and solves a legged scenario with FDDP (warm-started from xs, us if given) → Plan.
-    torque_limits: the effort limits as control bounds, solved by Box-FDDP (a constrained plan)."""
+    torque_limits: the effort limits as control bounds, solved by Box-FDDP. constrained: the scenario's
+    hard constraints (torque limits, friction cones on forces and impulses, CoP, joint limits), solved by
+    SolverCSQP; MPC then tracks it with the torque limits (Box-FDDP)."""
     import locomo
     from locomo import scenarios
     from locomo.scenarios import legged
@@ -140,11 +143,14 @@ def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None, t
     if (xs is None) != (us is None):
         raise ValueError("xs and us must be given together")
     robot_name, gait, params = legged.SCENARIOS[name]
-    sc = scenarios.build(name, **{k: v for k, v in (("dt", dt), ("knots", knots)) if v is not None})
+    sc = scenarios.build(name, constrained=constrained,
+                         **{k: v for k, v in (("dt", dt), ("knots", knots)) if v is not None})
     builder = legged.builder_for(robot_name)
-    if torque_limits:
+    torque_limits = torque_limits or constrained  # constrained nodes carry the effort limits as bounds
+    if torque_limits and not constrained:
         bound_torques(list(sc.problem.running_models) + [sc.problem.terminal_model], builder.actuation)
-    solver = (locomo.SolverBoxFDDP if torque_limits else locomo.SolverFDDP)(sc.problem)
+    solver_class = locomo.SolverCSQP if constrained else locomo.SolverBoxFDDP if torque_limits else locomo.SolverFDDP
+    solver = solver_class(sc.problem)
     if xs is not None:
         if len(xs) != sc.problem.T + 1 or len(us) != sc.problem.T:
             raise ValueError(f"the results file has {len(xs)} states; scenario '{name}' has "
