@@ -8,12 +8,13 @@ Both levels are built from one `ContactSequence` on one time grid `sequence.knot
   `locomo.centroidal` (CoM velocity and angular momentum, force regularization, friction / wrench cones,
   optionally the learned kinematic feasibility) and tracking terms of Φ = (c, m ċ, L, λ) whose references
   and weights are set node by node (ADMM's dual terms);
-- the whole-body level (`WholeBodyLevel`): Talos or talos_legs with `locomo.gaits.BipedGait` nodes, one
-  per centroidal node: contact dynamics on the phase's feet (6D, world-aligned), the swing feet along an
+- the whole-body level (`WholeBodyLevel`): a biped (talos_legs) with `locomo.gaits.BipedGait` nodes or a
+  quadruped (ANYmal) with `QuadrupedGait` ones, one per centroidal node: contact dynamics on the phase's
+  feet (6D soles or 3D points, world-aligned), the swing feet along an
   arc to the next phase's placements, a touchdown impulse node where feet land; costs: CoM
   (`ResidualCoMPosition`), centroidal momentum A_g(q) q̇ (`ResidualCentroidalMomentum`) and contact
   wrenches (`ResidualContactForce`) tracking, posture 1e-6 and base orientation 20 (thesis 5.4.4),
-  wrench cones, swing feet and a small control regularization.
+  wrench (or friction) cones, swing feet and a small control regularization.
 
 Φ_l of the whole body is read at the input state of the running node of each centroidal knot (after a
 touchdown's impulse) and at the terminal state; its forces are those of that running node.
