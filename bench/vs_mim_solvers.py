@@ -15,15 +15,18 @@ defaults; mim-solvers' defaults are 1e-4, too loose for a 1e-6 KKT), at most 100
 QP. Reported per problem and thread count: SQP iterations, time to solution (best of the repeats, the
 two alternating), final costs and their relative difference, each solution's largest constraint
 violation and dynamics gap evaluated in locomo's problem, each solver's own KKT residual (mim-solvers'
-includes the L1 norm of the violation), and the time ratio locomo/mim. Where mim-solvers stops short of
-its tolerance, its time is that of the fewest iterations that reach locomo's cost within 1e-6 relative
-with a violation ≤ 1e-6 (marked "*"), or "—" if it never does.
+includes the L1 norm of the violation), and the time ratio locomo/mim. A solver that stops short of
+KKT ≤ 1e-6 (mim-solvers always does here: its residual stalls at 1e-5–1e-3 while the iterate sits at
+the optimum; hence only --mim-max-iter iterations for it) is timed to the optimum instead (marked "*"):
+the fewest iterations whose iterate has the converged cost within 1e-6 relative with violation and
+gaps ≤ 1e-6, found by doubling and bisection, then timed as a fresh solve stopped there. That time to
+the optimum is also reported for both solvers, with its ratio.
 
 A second table: locomo's SolverCSQP against its SolverFDDP per iteration on the problems without
 constraints (CSQP's QP is then the LQR: one Riccati pass per iteration), target ≤ 1.5×.
 
 Usage: python bench/vs_mim_solvers.py [--problems anymal_trot,anymal_jump,talos_legs_walk]
-       [--threads 1,2] [--repeats N (5)] [--knots K] [--max-iter M (200)]
+       [--threads 1,2] [--repeats N (5)] [--knots K] [--max-iter M (200)] [--mim-max-iter M (20)]
 """
 import argparse
 import contextlib
@@ -33,6 +36,10 @@ import sys
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# idle OpenMP threads sleep instead of spinning (before any OpenMP runtime loads): on a machine shared
+# with other jobs, spinning workers of mim-solvers' per-ADMM-iteration parallel regions made its
+# 2-thread solves ~8× slower than its 1-thread ones
+os.environ.setdefault("OMP_WAIT_POLICY", "passive")
 
 import numpy as np
 
@@ -261,6 +268,19 @@ def make_mim(mim_solvers, problem):
     return solver
 
 
+def alternating_solves(makers, xs, us, repeats):
+    """Best wall time of each (make, max_iter) over repeats of a fresh solve from the same warm start,
+    the solvers alternating (as vs_crocoddyl.timed_solves, with a maximum of iterations per solver)."""
+    best, solvers = [float("inf")] * len(makers), [None] * len(makers)
+    for _ in range(repeats):
+        for i, (make, max_iter) in enumerate(makers):
+            solvers[i] = make()
+            t0 = time.perf_counter()
+            solvers[i].solve(xs, us, max_iter, False)
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return best, solvers
+
+
 def time_to_cost(make, l_problem, xs, us, target, iterations, repeats):
     """Fewest iterations n ≤ `iterations` after which the solver's iterate has a cost within 1e-6
     (relative) of target, a violation and gaps ≤ 1e-6 in locomo's problem (found by doubling then
@@ -289,7 +309,7 @@ def time_to_cost(make, l_problem, xs, us, target, iterations, repeats):
     return hi, best
 
 
-def compare(crocoddyl, mim_solvers, name, threads, repeats, knots, max_iter):
+def compare(crocoddyl, mim_solvers, name, threads, repeats, knots, max_iter, mim_max_iter=None):
     limits = Limits(name)
     scen, layout = locomo_problem(name, knots, limits)
     l_problem = scen.problem
@@ -303,7 +323,8 @@ def compare(crocoddyl, mim_solvers, name, threads, repeats, knots, max_iter):
     c_problem.nthreads = threads
     make_l = lambda: make_locomo(l_problem)  # noqa: E731
     make_m = lambda: make_mim(mim_solvers, c_problem)  # noqa: E731
-    (tl, tm), (ls, ms) = timed_solves([make_l, make_m], xs, us, max_iter, repeats)
+    (tl, tm), (ls, ms) = alternating_solves([(make_l, max_iter), (make_m, mim_max_iter or max_iter)], xs, us,
+                                            repeats)
     l_cost, l_viol, l_gap = evaluate(l_problem, ls.xs, ls.us)
     m_cost, m_viol, m_gap = evaluate(l_problem, ms.xs, ms.us)
     l_converged = ls.status == "converged" and l_viol <= TOL and l_gap <= TOL
@@ -375,6 +396,8 @@ def main():
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--knots", type=int, default=None)
     ap.add_argument("--max-iter", type=int, default=200)
+    ap.add_argument("--mim-max-iter", type=int, default=20,
+                    help="mim-solvers reaches the optimum in ~10 iterations, then its KKT residual stalls")
     ap.add_argument("--skip-fddp", action="store_true")
     args = ap.parse_args()
     crocoddyl = import_crocoddyl()
@@ -385,7 +408,8 @@ def main():
     loads = [load()]
     for threads in [int(t) for t in args.threads.split(",")]:
         for name in args.problems.split(","):
-            r = compare(crocoddyl, mim_solvers, name, threads, args.repeats, args.knots, args.max_iter)
+            r = compare(crocoddyl, mim_solvers, name, threads, args.repeats, args.knots, args.max_iter,
+                        args.mim_max_iter)
             rows.append(r)
             loads.append(load())
             print(f"  {name} ({threads} thr): locomo {r['l_iter']} it {r['l_full_s']:.3f} s ({r['l_status']}), "
