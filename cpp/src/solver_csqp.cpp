@@ -591,8 +591,23 @@ bool SolverCSQP::solveImpl(const std::vector<VectorXd>& init_xs, const std::vect
       problem_->calcDiff(xs_, us_);
     }
     gatherRows();
-    computeKKT();
+    computeKKT();  // with the last QP's multipliers: the measure the QP's tolerances follow, the violation
     if (iter_ == 0) theta_min_ = 1e-4 * std::max(1., infeasibility_l1_);
+    if (interrupted()) return false;
+    {
+      ScopedTimer timer(timings_.backward);
+      while (!solveQP()) {  // Quu not positive definite: regularize (bounded)
+        reg_ = std::max(reg_ * reg_factor, reg_min);
+        if (reg_ > reg_max) {
+          finish(SolverStatus::regularization_limit, "the QP's Hessian is not positive definite, regularization at its maximum");
+          return false;
+        }
+      }
+    }
+    if (interrupted()) return false;
+    // the KKT residual of this iterate with the multipliers of its own QP (those of the previous one lag a
+    // step behind: their residual stalls at its noise floor near the solution)
+    computeKKT();
     stop_ = kkt_;
     notifyIteration();
     if (kkt_ <= termination_tolerance && primal_ <= th_primal) {
@@ -637,18 +652,6 @@ bool SolverCSQP::solveImpl(const std::vector<VectorXd>& init_xs, const std::vect
       finish(SolverStatus::max_iterations, "reached max_iter");
       return false;
     }
-    if (interrupted()) return false;
-    {
-      ScopedTimer timer(timings_.backward);
-      while (!solveQP()) {  // Quu not positive definite: regularize (bounded)
-        reg_ = std::max(reg_ * reg_factor, reg_min);
-        if (reg_ > reg_max) {
-          finish(SolverStatus::regularization_limit, "the QP's Hessian is not positive definite, regularization at its maximum");
-          return false;
-        }
-      }
-    }
-    if (interrupted()) return false;
     grad_ = 0.;
     for (std::size_t t = 0; t <= T; ++t) {
       grad_ = std::max(grad_, dxk_[t].lpNorm<Eigen::Infinity>());
