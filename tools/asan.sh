@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # `make test-asan`: the C++ extension built with AddressSanitizer + UndefinedBehaviorSanitizer in its own
 # folder (build/asan), and the test suite run on it (the main build and virtualenv stay untouched).
+# Arguments go to pytest; test paths among them replace the whole suite (absolute paths: pytest runs
+# from the sanitized package's folder).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -32,10 +34,14 @@ RUNTIME="$(gcc -print-file-name=libasan.so):$(gcc -print-file-name=libubsan.so)"
 # leaks are not checked (the interpreter keeps its objects at exit); the allocation-counter tests preload
 # their own library, which the sanitizer runtime must precede, and the huge-page tests (ASan's allocator
 # does not use the brk heap) run in the normal build only
+# test paths among the arguments replace the whole suite
+paths=0
+for a in "$@"; do [ -e "$a" ] && paths=1; done
+[ "$paths" = 1 ] || set -- "$@" "$ROOT/tests"
 cd "$OUT/pkg"
 env ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_init_order=1 \
     UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 LD_PRELOAD="$RUNTIME" PYTHONPATH="$OUT/pkg" \
     FUZZ_EXAMPLES="${FUZZ_EXAMPLES:-300}" \
     "$OUT/venv/bin/python" -m pytest -q -p no:cacheprovider --rootdir "$ROOT" -c "$ROOT/pyproject.toml" \
     --deselect "$ROOT/tests/test_no_allocation.py" --deselect "$ROOT/tests/test_memory.py" \
-    --ignore "$ROOT/tests/test_viz.py" "$@" "$ROOT/tests"
+    --ignore "$ROOT/tests/test_viz.py" "$@"
