@@ -10,8 +10,10 @@ OUT=$ROOT/build/asan
 PY=$ROOT/.venv/bin/python
 # nonnull-attribute is left out: nanobind's Eigen caster memcpy's zero-size arrays from null (its header)
 SAN="-fsanitize=address,undefined -fno-sanitize=nonnull-attribute -fno-omit-frame-pointer -fno-sanitize-recover=undefined"
-cmake -S "$ROOT" -B "$OUT/cmake" -G Ninja -DCMAKE_BUILD_TYPE=Sanitize -DCMAKE_CXX_FLAGS_SANITIZE="-O1" \
-  -DCMAKE_C_FLAGS_SANITIZE="-O1" -DPython_EXECUTABLE="$PY" \
+# NDEBUG as in the Release build: Pinocchio's debug assertions would abort on the non-finite trial states
+# that a diverging line-search rollout produces and the solvers reject (its firstOrderNormalize on NaN)
+cmake -S "$ROOT" -B "$OUT/cmake" -G Ninja -DCMAKE_BUILD_TYPE=Sanitize -DCMAKE_CXX_FLAGS_SANITIZE="-O1 -DNDEBUG" \
+  -DCMAKE_C_FLAGS_SANITIZE="-O1 -DNDEBUG" -DPython_EXECUTABLE="$PY" \
   -DCMAKE_MAKE_PROGRAM="$ROOT/.venv/bin/ninja" \
   -DCMAKE_CXX_FLAGS="$SAN" -DCMAKE_C_FLAGS="$SAN" \
   -DCMAKE_SHARED_LINKER_FLAGS="-fsanitize=address,undefined" -DCMAKE_MODULE_LINKER_FLAGS="-fsanitize=address,undefined" >/dev/null
