@@ -319,3 +319,24 @@ def test_cli_solves_a_centroidal_scenario_with_and_without_feasibility(tmp_path)
     assert arrays["linear_momentum"].shape == arrays["angular_momentum"].shape == (summary["nodes"] + 1, 3)
     assert main(["solve", "unicycle", "--no-feasibility", "--out", str(tmp_path)]) == 2
     assert main(["solve", "talos_stairs", "--knots", "3", "--out", str(tmp_path)]) == 2
+
+
+def test_jump_com_dips_with_the_feasibility_term():
+    """Thesis ch. 2: with the learned feasibility the CoM dips before take-off and after landing (measured
+    0.877 → 0.765 m and 0.757 m); without it the plan keeps the CoM up and leaves the ground from 1.22 m
+    ("very long legs")."""
+    import locomo
+    from locomo import scenarios
+
+    def heights(feasibility):
+        sc = scenarios.build("talos_jump_forward", feasibility=feasibility)
+        solver = locomo.SolverFDDP(sc.problem)
+        assert solver.solve(sc.init_xs, sc.init_us, 200), solver.status_message
+        extras = sc.extras(solver)
+        z, flight = extras["com"][:, 2], np.where(extras["contact_active"].sum(axis=1) == 0)[0]
+        return z[0], z[:flight[0]].min(), z[flight[0]], z[flight[-1] + 1:].min()
+
+    z0, before, takeoff, after = heights(True)
+    assert before < z0 - 0.05 and after < z0 - 0.05
+    z0_free, before_free, takeoff_free, _ = heights(False)
+    assert before_free > z0_free - 0.01 and takeoff_free > takeoff + 0.1
