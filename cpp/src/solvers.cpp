@@ -883,7 +883,8 @@ bool SolverKKT::solveImpl(const std::vector<VectorXd>& init_xs, const std::vecto
     if (box_ && models[t]->has_control_bounds()) u = u.cwiseMax(models[t]->u_lb()).cwiseMin(models[t]->u_ub());
   };
   for (std::size_t t = 0; t < T; ++t) project(t, us_[t]);  // a warm start outside the bounds starts on them
-  for (auto& l : lambdas_) l.setZero();
+  for (std::size_t t = 0; t <= T; ++t)  // the first active set is chosen with λ = 0
+    lambdas_[t] = VectorXd::Zero(t < T ? models[t]->state()->ndx() : problem_->terminal_model()->state()->ndx());
   // variable layout: [δx₀ … δx_N, δu₀ … δu_{N−1}], then multipliers [λ₀ … λ_N]
   std::vector<long> xoff(T + 1), uoff(T), coff(T + 1);
   long n = 0;
