@@ -54,10 +54,7 @@ void SolverCSQP::check_settings() const {
     throw std::invalid_argument("adaptive_rho_tolerance must be finite and > 1, got " + std::to_string(adaptive_rho_tolerance));
   if (infeasibility_window < 2)
     throw std::invalid_argument("infeasibility_window must be ≥ 2, got " + std::to_string(infeasibility_window));
-  if (alphas.empty()) throw std::invalid_argument("alphas must not be empty");
-  for (std::size_t i = 0; i < alphas.size(); ++i)
-    if (!(alphas[i] > 0. && alphas[i] <= 1.))
-      throw std::invalid_argument("alphas[" + std::to_string(i) + "] must be in (0, 1], got " + std::to_string(alphas[i]));
+  check_step_lengths(alphas);
 }
 
 void SolverCSQP::print_verbose(bool header) const {

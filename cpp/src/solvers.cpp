@@ -110,6 +110,13 @@ static void check_setting(bool ok, const char* name, double value, const char* r
   if (!ok) throw std::invalid_argument(std::string(name) + " must be " + range + ", got " + std::to_string(value));
 }
 
+void Solver::check_step_lengths(const std::vector<double>& alphas) {
+  if (alphas.empty()) throw std::invalid_argument("alphas must not be empty");
+  for (std::size_t i = 0; i < alphas.size(); ++i)
+    if (!(alphas[i] > 0. && alphas[i] <= 1.))
+      throw std::invalid_argument("alphas[" + std::to_string(i) + "] must be in (0, 1], got " + std::to_string(alphas[i]));
+}
+
 void Solver::check_settings() const {
   check_setting(th_stop >= 0. && std::isfinite(th_stop), "th_stop", th_stop, "finite and ≥ 0");
   check_setting(th_gaps >= 0. && std::isfinite(th_gaps), "th_gaps", th_gaps, "finite and ≥ 0");
@@ -342,10 +349,7 @@ void SolverDDP::fitWorkspace() {
 
 void SolverDDP::check_settings() const {
   Solver::check_settings();
-  if (alphas.empty()) throw std::invalid_argument("alphas must not be empty");
-  for (std::size_t i = 0; i < alphas.size(); ++i)
-    if (!(alphas[i] > 0. && alphas[i] <= 1.))
-      throw std::invalid_argument("alphas[" + std::to_string(i) + "] must be in (0, 1], got " + std::to_string(alphas[i]));
+  check_step_lengths(alphas);
   auto in = [](double v, double lo, double hi) { return v >= lo && v <= hi; };
   if (!in(th_acceptstep, 0., 1.)) throw std::invalid_argument("th_acceptstep must be in [0, 1], got " + std::to_string(th_acceptstep));
   if (!(th_acceptnegstep >= 0. && std::isfinite(th_acceptnegstep)))
@@ -864,10 +868,7 @@ void SolverKKT::fitWorkspace() { lambdas_.resize(problem_->T() + 1); }
 
 void SolverKKT::check_settings() const {
   Solver::check_settings();
-  if (alphas.empty()) throw std::invalid_argument("alphas must not be empty");
-  for (std::size_t i = 0; i < alphas.size(); ++i)
-    if (!(alphas[i] > 0. && alphas[i] <= 1.))
-      throw std::invalid_argument("alphas[" + std::to_string(i) + "] must be in (0, 1], got " + std::to_string(alphas[i]));
+  check_step_lengths(alphas);
   if (!(th_acceptstep > 0. && th_acceptstep < 1.))
     throw std::invalid_argument("th_acceptstep must be in (0, 1), got " + std::to_string(th_acceptstep));
 }

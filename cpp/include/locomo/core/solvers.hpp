@@ -129,6 +129,8 @@ class Solver {
  protected:
   virtual bool solveImpl(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us,
                          int max_iter, bool is_feasible, double init_reg) = 0;
+  /// Line-search step lengths: not empty, each in (0, 1] (std::invalid_argument naming the first bad one).
+  static void check_step_lengths(const std::vector<double>& alphas);
   /// true (and status interrupted) if interrupt_requested says so.
   bool interrupted();
   /// Sizes the per-node buffers to the problem (after a change of its nodes: ShootingProblem::revision);
