@@ -214,7 +214,21 @@ def _feasibility_gmm(robot_name, frame, com_shift):
     return _core.ActivationGMMNegLogDensity(model.weights, means, list(model.covariances))
 
 
-class CentroidalLevel:
+class _Level:
+    """What both levels share: a solver warm-started from its own last solution."""
+
+    def solve(self, max_iter=100):
+        """The level's solver from its previous solution (the first time: its own warm_start())."""
+        xs, us = (self.warm_start() if self.xs is None else (self.xs, self.us))
+        t0 = time.perf_counter()
+        self.solver.solve(xs, us, max_iter)
+        wall = time.perf_counter() - t0
+        self.xs = [np.array(x) for x in self.solver.xs]
+        self.us = [np.array(u) for u in self.solver.us]
+        return {"time": wall, "iterations": int(self.solver.iter), "cost": float(self.solver.cost)}
+
+
+class CentroidalLevel(_Level):
     """The centroidal problem of a sequence with per-node cost sums and Φ-tracking terms
     (`track_com`, `track_momentum` on every node, `track_force` on running nodes with contacts)."""
 
@@ -312,16 +326,6 @@ class CentroidalLevel:
             us.append(u)
         return list(xs), us
 
-    def solve(self, max_iter=100):
-        """FDDP from the previous solution (the first time: the straight-line warm start)."""
-        xs, us = (self.warm_start() if self.xs is None else (self.xs, self.us))
-        t0 = time.perf_counter()
-        self.solver.solve(xs, us, max_iter)
-        wall = time.perf_counter() - t0
-        self.xs = [np.array(x) for x in self.solver.xs]
-        self.us = [np.array(u) for u in self.solver.us]
-        return {"time": wall, "iterations": int(self.solver.iter), "cost": float(self.solver.cost)}
-
     def phi(self) -> Phi:
         xs = np.array(self.xs)
         return Phi(xs[:, :3].copy(), np.c_[self.mass * xs[:, 3:6], xs[:, 6:]], [u.copy() for u in self.us])
@@ -338,7 +342,7 @@ def _swing_arc(start, end, s, height):
     return p
 
 
-class WholeBodyLevel:
+class WholeBodyLevel(_Level):
     """The whole-body problem of a sequence on its knots, tracking Φ node by node (see module doc)."""
 
     def __init__(self, sequence, robot_name="talos_legs", dt=0.03, weights=WholeBodyWeights(), swing_height=0.05,
@@ -488,15 +492,6 @@ class WholeBodyLevel:
     def warm_start(self):
         xs = [self.x0] * (self.problem.T + 1)
         return xs, self.problem.quasi_static(xs[:-1])
-
-    def solve(self, max_iter=100):
-        xs, us = (self.warm_start() if self.xs is None else (self.xs, self.us))
-        t0 = time.perf_counter()
-        self.solver.solve(xs, us, max_iter)
-        wall = time.perf_counter() - t0
-        self.xs = [np.array(x) for x in self.solver.xs]
-        self.us = [np.array(u) for u in self.solver.us]
-        return {"time": wall, "iterations": int(self.solver.iter), "cost": float(self.solver.cost)}
 
     def phi(self, contact_sets) -> Phi:
         """Φ_l of the current solution in the centroidal layout (forces stacked as contact_sets order)."""
