@@ -974,10 +974,10 @@ double ShootingProblem::calc(const std::vector<VectorXd>& xs, const std::vector<
   // a node's constraints right after its calc, on its thread (they may read its workspace)
   LOCOMO_FOR_NODES(n, {
     running_[i]->calc(*running_data_[i], xs[i], us[i]);
-    running_[i]->calcConstraints(*running_data_[i], xs[i], us[i]);
+    if (running_[i]->constraints()) running_[i]->calcConstraints(*running_data_[i], xs[i], us[i]);
   });
   terminal_->calc(*terminal_data_, xs.back());
-  terminal_->calcConstraints(*terminal_data_, xs.back());
+  if (terminal_->constraints()) terminal_->calcConstraints(*terminal_data_, xs.back());
   cost_ = terminal_data_->cost;
   for (long i = 0; i < n; ++i) cost_ += running_data_[i]->cost;
   return cost_;
@@ -987,10 +987,10 @@ void ShootingProblem::calcDiff(const std::vector<VectorXd>& xs, const std::vecto
   const long n = long(T());
   LOCOMO_FOR_NODES(n, {
     running_[i]->calcDiff(*running_data_[i], xs[i], us[i]);
-    running_[i]->calcConstraintsDiff(*running_data_[i], xs[i], us[i]);
+    if (running_[i]->constraints()) running_[i]->calcConstraintsDiff(*running_data_[i], xs[i], us[i]);
   });
   terminal_->calcDiff(*terminal_data_, xs.back());
-  terminal_->calcConstraintsDiff(*terminal_data_, xs.back());
+  if (terminal_->constraints()) terminal_->calcConstraintsDiff(*terminal_data_, xs.back());
 }
 
 double ShootingProblem::rollout(const std::vector<VectorXd>& us, std::vector<VectorXd>& xs) {
