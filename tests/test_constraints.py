@@ -397,3 +397,22 @@ def test_box_kkt_box_fddp_and_csqp_agree_on_control_bounds(make):
         assert solver.cost == pytest.approx(reference.cost, rel=1e-8), name
         gap = max(np.abs(np.asarray(a) - np.asarray(b)).max() for a, b in zip(solver.us, reference.us) if len(a))
         assert gap < 1e-4, (name, gap)
+
+
+def test_constraints_refuse_parts_of_another_node_or_robot():
+    gait = gaits.QuadrupedGait(robots.load("anymal"))
+    node = gait.support_node(0.01, gait.feet[:2])  # LF, RF in contact
+    stack = locomo.ConstraintStack(gait.state, gait.nu)
+    stack.add("f", locomo.ResidualContactFrictionSOC(gait.state, "RH_FOOT_contact", np.eye(3), 0.7, gait.nu),
+              locomo.SecondOrderCone(3))
+    node.constraints = stack
+    with pytest.raises(ValueError, match="unknown contact 'RH_FOOT_contact'"):
+        locomo.ShootingProblem(gait.x_default, [node], node)
+    hyq = gaits.QuadrupedGait(robots.load("hyq"))
+    with pytest.raises(ValueError, match="hyq"):
+        node.constraints = locomo.ConstraintStack(hyq.state, hyq.nu)
+    with pytest.raises(ValueError, match="mu"):
+        locomo.ResidualContactFrictionSOC(gait.state, "LF_FOOT_contact", np.eye(3), -1.0, gait.nu)
+    with pytest.raises(ValueError, match="gravity contains NaN"):
+        robots.load("anymal").with_gravity([0.0, np.nan, 0.0])
+    assert np.allclose(robots.load("anymal").with_gravity([0.0, 0.0, 0.0]).gravity, 0.0)
