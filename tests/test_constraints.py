@@ -330,7 +330,8 @@ def test_constrained_gaits_stay_within_the_limits(name, knots):
     assert solver.kkt <= 1e-5 and solver.constraint_violation <= 1e-6
     ratios = sc.summary(solver)
     assert ratios["max_torque_ratio"] <= 1 + 1e-6
-    assert ratios["max_friction_ratio"] <= 1 + 1e-6
+    # absolute: a foot lifting off carries 0.1 N, where 1e-6 N of rounding is a ratio of 1 + 1e-5
+    assert ratios["max_friction_excess"] <= 1e-5
     assert max(free_ratios["max_torque_ratio"], free_ratios["max_friction_ratio"]) > 1.01
 
 
@@ -351,9 +352,10 @@ def test_cli_solve_constrained(tmp_path):
     assert cli.main(["solve", "anymal_trot", "--constrained", "--knots", "6", "--quiet", "--out", str(tmp_path)]) == 0
     summary = json.loads(next(tmp_path.glob("*.json")).read_text())
     assert summary["solver"] == "csqp" and summary["constrained"] and summary["converged"]
-    for key in ("max_torque_ratio", "max_friction_ratio", "max_cop_ratio", "kkt", "constraint_violation"):
+    for key in ("max_torque_ratio", "max_friction_ratio", "max_friction_excess", "max_cop_ratio", "kkt",
+                "constraint_violation"):
         assert key in summary
-    assert summary["max_friction_ratio"] <= 1 + 1e-6
+    assert summary["max_friction_excess"] <= 1e-5
     assert cli.main(["solve", "cartpole", "--constrained", "--out", str(tmp_path)]) == 2  # no constrained variant
 
 

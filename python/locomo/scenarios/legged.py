@@ -173,7 +173,9 @@ def result_extras(solver, builder, touchdowns):
 def limit_ratios(solver, builder):
     """How close a plan comes to the robot's physical limits (≤ 1: within them):
     max_torque_ratio = max |u| / effort limit; max_friction_ratio = max ‖f_t‖ / (μ f_n) over the support
-    forces and the touchdown impulses (inf for a pulling force); max_cop_ratio = max over the 6D contacts
+    forces and the touchdown impulses (inf for a pulling force); max_friction_excess = max ‖f_t‖ − μ f_n
+    (N, N·s for impulses: the absolute measure the cone constraint bounds, where the ratio of a foot
+    lifting off divides a rounding error by a vanishing force); max_cop_ratio = max over the 6D contacts
     of the CoP's distance from the sole centre / the sole's half size, per axis (biped soles)."""
     from scipy.spatial.transform import Rotation
 
@@ -181,7 +183,7 @@ def limit_ratios(solver, builder):
 
     limit = builder.torque_limit
     torque = max((float(np.max(np.abs(u) / limit)) for u in solver.us if len(u)), default=0.0)
-    friction, cop = 0.0, 0.0
+    friction, excess, cop = 0.0, 0.0, 0.0
     half = getattr(builder, "foot_half_size", None)
     rotations = {f: locomo.ResidualEvaluator(locomo.ResidualFrameRotation(builder.state, f, np.eye(3), 0))
                  for f in builder.feet} if half is not None else {}
@@ -200,6 +202,7 @@ def limit_ratios(solver, builder):
             wrench = stacked[j * width:(j + 1) * width]  # world-aligned at the contact point
             f = builder.surface_rotation.T @ wrench[:3]
             tangential = np.linalg.norm(f[:2])
+            excess = max(excess, tangential - builder.mu * f[2])
             if np.linalg.norm(f) <= 1e-9 * builder.robot.mass:  # no force (a foot landing at rest)
                 continue
             if f[2] > 0:
@@ -214,7 +217,8 @@ def limit_ratios(solver, builder):
                     cop = max(cop, abs(cop_x) / half[0], abs(cop_y) / half[1])
                 else:
                     cop = np.inf
-    return {"max_torque_ratio": torque, "max_friction_ratio": float(friction), "max_cop_ratio": float(cop)}
+    return {"max_torque_ratio": torque, "max_friction_ratio": float(friction),
+            "max_friction_excess": float(excess), "max_cop_ratio": float(cop)}
 
 
 def _register(name):
