@@ -55,6 +55,8 @@ def add_arguments(p, command):
     p.add_argument("--knots", type=int, default=None, help="knots per phase (scenario default if omitted)")
     p.add_argument("--no-feasibility", action="store_true",
                    help="centroidal scenarios: without the learned kinematic-feasibility cost")
+    p.add_argument("--whole-body", action="store_true",
+                   help="centroidal scenarios: then the whole body (talos_legs) tracking the plan (thesis 6.3)")
     p.add_argument("--out", default="results", help="output folder (default: results)")
     p.add_argument("--quiet", action="store_true", help="no per-iteration table")
 
@@ -124,6 +126,8 @@ def solve(args):
         raise CliError(f"knots must be > 0, got {args.knots}")
     check_range("--knots", args.knots, 1, MAX_NODES)
     check_range("--dt", args.dt, 0.0, 10.0)
+    if args.whole_body:
+        return solve_whole_body(args)
     if args.solver is None:
         args.solver = "csqp" if args.constrained else "fddp"
     sc = build_scenario(args)
@@ -188,6 +192,64 @@ def solve(args):
     if measures:
         print(", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in measures.items()))
     print(f"wrote {npz[:-4]}.npz and .json")
+    return 0 if converged else 1
+
+
+def solve_whole_body(args):
+    """`locomo solve NAME --whole-body`: the centroidal plan of NAME's contact sequence, then the whole
+    body tracking its CoM, momentum and forces on the same knots (`locomo.tracking.track`); saves both
+    levels (viewer kind `admm`) and the tracking errors."""
+    from locomo import results, tracking
+    from locomo.scenarios import centroidal as centroidal_scenarios
+
+    if args.scenario == "talos_stairs_handrail":
+        raise CliError("talos_stairs_handrail: the whole-body level (talos_legs) has no hand for the handrail")
+    if args.scenario not in tracking.SCENARIOS or args.scenario not in centroidal_scenarios.SEQUENCES:
+        raise CliError(f"--whole-body applies to the centroidal scenarios "
+                       f"{', '.join(n for n in tracking.SCENARIOS if n in centroidal_scenarios.SEQUENCES)}, "
+                       f"not to '{args.scenario}'")
+    for flag, value in (("--knots", args.knots), ("--solver", args.solver)):
+        if value is not None:
+            raise CliError(f"{flag} does not apply with --whole-body (both levels are solved by FDDP)")
+    if args.constrained:
+        raise CliError("--constrained does not apply with --whole-body")
+    sequence, robot, dt, height = tracking.scenario(args.scenario)
+    dt = dt if args.dt is None else args.dt
+    feasibility = not args.no_feasibility
+    name = f"{args.scenario}_whole_body" + ("" if feasibility else "_no_feasibility")
+    try:
+        levels = tracking.build_levels(sequence, robot, dt, feasibility, height, name=name)
+    except (ValueError, MemoryError) as e:
+        raise CliError(str(e).splitlines()[0]) from e
+    if levels.whole_body.problem.T > MAX_NODES:
+        raise CliError(f"the problem has {levels.whole_body.problem.T} nodes, more than the {MAX_NODES} allowed")
+    max_iter = 500 if args.max_iter is None else args.max_iter  # talos_stairs: 5 + 207
+    print(f"locomo solve {args.scenario} --whole-body: {levels.centroidal.T} knots of {dt} s, centroidal plan"
+          f"{'' if feasibility else ' without the feasibility cost'}, then {robot} tracking it "
+          f"({levels.whole_body.problem.T} nodes), FDDP, max {max_iter} iterations each", flush=True)
+    levels.whole_body.problem.nthreads = args.threads
+    phi_c, phi_l, errors, timings = tracking.track(levels, centroidal_iter=max_iter, whole_body_iter=max_iter)
+    wb = levels.whole_body.solver
+    converged = timings["centroidal"]["converged"] and timings["whole_body"]["converged"]
+    summary = {
+        "scenario": name, "robot": robot, "dt": dt, "knots": levels.centroidal.T, "nodes": levels.whole_body.problem.T,
+        "feasibility_term": feasibility, "converged": converged,
+        "centroidal": timings["centroidal"], "whole_body": dict(timings["whole_body"], stop=wb.stop, gaps=wb.gap_norm),
+        "tracking_com_error_m": errors["com"], "tracking_momentum_error_rel": errors["momentum"],
+        "tracking_force_error_N": errors["force"],
+    }
+    arrays = tracking.result_arrays(levels, centroidal_scenarios.SEQUENCES[args.scenario][3])
+    arrays.update(com_error_per_knot=errors["com_per_knot"], momentum_error_per_knot=errors["momentum_per_knot"])
+    try:
+        npz, _ = results.save(args.out, name, arrays, summary)
+    except results.ResultsError as e:
+        raise CliError(str(e)) from e
+    print(f"centroidal: {timings['centroidal']['iterations']} iterations, {timings['centroidal']['time']:.3f} s; "
+          f"whole body: {timings['whole_body']['iterations']} iterations, {timings['whole_body']['time']:.2f} s "
+          f"(stop {wb.stop:.2e}, gaps {wb.gap_norm:.2e})")
+    print(f"tracking errors (max over the knots): CoM {1e3 * errors['com']:.1f} mm, momentum "
+          f"{1e2 * errors['momentum']:.1f} % of its peak, force {errors['force']:.1f} N")
+    print(f"{'converged' if converged else 'NOT converged'}; wrote {npz[:-4]}.npz and .json")
     return 0 if converged else 1
 
 

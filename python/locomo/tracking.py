@@ -86,8 +86,15 @@ def anymal_jump_sequence(length=0.2, ground=0.4, flight=0.2, landed=0.4, mu=0.7)
     return ContactSequence([Phase(ground, four(0.0)), Phase(flight, []), Phase(landed, four(length))])
 
 
+def _stairs_sequence(**options):
+    from locomo.scenarios.centroidal import stairs_sequence
+    return stairs_sequence(**options)
+
+
 # name → (sequence builder, robot, dt, swing height, description)
 SCENARIOS = {
+    "talos_stairs": (_stairs_sequence, "talos_legs", 0.05, 0.05,
+                     "talos_legs climbs six 10-cm stairs on 30-cm treads (μ 0.3, 25 s; `locomo solve` scenario)"),
     "talos_jump_forward": (jump_sequence, "talos_legs", 0.03, 0.05,
                            "talos_legs jumps 30 cm forward (0.6 s ground, 0.3 s flight, 0.6 s landed)"),
     # at 0.03 s the whole body's discrete momentum A_g(q') v' drifts from the forces' impulse by up to
@@ -221,11 +228,12 @@ class _Level:
         """The level's solver from its previous solution (the first time: its own warm_start())."""
         xs, us = (self.warm_start() if self.xs is None else (self.xs, self.us))
         t0 = time.perf_counter()
-        self.solver.solve(xs, us, max_iter)
+        converged = self.solver.solve(xs, us, max_iter)
         wall = time.perf_counter() - t0
         self.xs = [np.array(x) for x in self.solver.xs]
         self.us = [np.array(u) for u in self.solver.us]
-        return {"time": wall, "iterations": int(self.solver.iter), "cost": float(self.solver.cost)}
+        return {"time": wall, "iterations": int(self.solver.iter), "cost": float(self.solver.cost),
+                "converged": bool(converged)}
 
 
 class CentroidalLevel(_Level):
@@ -333,12 +341,21 @@ class CentroidalLevel(_Level):
 
 # ---------------------------------------------------------------------------------------------- whole body
 def _swing_arc(start, end, s, height):
-    """Foot position at s ∈ [0, 1] from start to end, up by `height` at s = ½, with zero velocity at both
-    ends (smoothstep 3s² − 2s³ along the step, 16 s² (1 − s)² up): a foot that lands at rest needs no
-    impulse, which the centroidal model does not have."""
-    a = 3 * s ** 2 - 2 * s ** 3
-    p = (1 - a) * np.asarray(start, dtype=float) + a * np.asarray(end, dtype=float)
-    p[2] += 16 * height * s ** 2 * (1 - s) ** 2
+    """Foot position at s ∈ [0, 1] from start to end, with zero velocity at both ends (a foot that lands
+    at rest needs no impulse, which the centroidal model does not have; b = smoothstep 3s² − 2s³).
+    On level ground: b(s) along the step, up by 16 height s² (1 − s)² (height at s = ½). Up or down a
+    stair: up to `height` above the higher end for s ≤ ½ and down after, while it moves along the step
+    for s ∈ [0.2, 0.8] only, so that the sole clears the stair's edge."""
+    start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+    b = lambda x: 3 * x ** 2 - 2 * x ** 3  # noqa: E731
+    if abs(end[2] - start[2]) <= 1e-6:
+        p = (1 - b(s)) * start + b(s) * end
+        p[2] += 16 * height * s ** 2 * (1 - s) ** 2
+        return p
+    a = b(min(max((s - 0.2) / 0.6, 0.0), 1.0))
+    p = (1 - a) * start + a * end
+    top = max(start[2], end[2]) + height
+    p[2] = start[2] + (top - start[2]) * b(2 * s) if s <= 0.5 else top + (end[2] - top) * b(2 * s - 1)
     return p
 
 
@@ -382,7 +399,7 @@ class WholeBodyLevel(_Level):
                     nxt = sequence[i].contact(f).position
             first_pos = nxt if nxt is not None else feet0[f]
             placement[f] = [p if p is not None else first_pos for p in placement[f]]
-        nodes, self.node_of_knot, self.touchdowns = [], [], []
+        nodes, self.node_of_knot, self.touchdowns, self.touchdown_targets = [], [], [], []
         self.tracking = []   # per running knot t: the node's CostSum
         for t, i in enumerate(phases):
             ph = sequence[int(i)]
@@ -392,6 +409,7 @@ class WholeBodyLevel(_Level):
                 if landing and self.impulses:
                     targets = [gaits.FootTarget(f, ph.contact(f).position) for f in landing]
                     self.touchdowns.append(len(nodes))
+                    self.touchdown_targets.append([(f, ph.contact(f).position) for f in landing])
                     nodes.append(self._touchdown(landing, targets))
             swing = []
             for f in b.feet:
@@ -539,7 +557,8 @@ def build_levels(sequence, robot_name="talos_legs", dt=0.03, with_feasibility=Tr
     if others:
         raise ValueError(f"the whole-body level has contacts on {robot_name}'s feet "
                          f"({', '.join(robots.feet(robot_name))}) only, not on {', '.join(others)}")
-    wb = WholeBodyLevel(sequence, robot_name, dt, whole_body_weights, swing_height, impulses=impulses)
+    mu = min(c.mu for phase in sequence for c in phase.contacts)  # the whole body's cones: the sequence's μ
+    wb = WholeBodyLevel(sequence, robot_name, dt, whole_body_weights, swing_height, mu, impulses)
     last = sequence[len(sequence) - 1]
     feet = [c.position for c in last.contacts]
     height = wb.com0[2] - np.mean([c.position[2] for c in sequence[0].contacts])
@@ -562,3 +581,32 @@ def track(levels: Levels, rho=Penalties(), centroidal_iter=200, whole_body_iter=
     tw = wb.solve(whole_body_iter)
     phi_l = wb.phi(ce.contact_sets)
     return phi_c, phi_l, mismatch(phi_c, phi_l), {"centroidal": tc, "whole_body": tw}
+
+
+def result_arrays(levels: Levels, terrain_boxes=None) -> dict:
+    """Both solutions in the viewer's two-level schema (docs/viewer.md, kind `admm`): the whole body
+    unprefixed (`locomo.scenarios.legged.result_extras`), the centroidal plan with the prefix
+    `centroidal_`."""
+    from locomo.scenarios.legged import result_extras
+
+    ce, wb = levels.centroidal, levels.whole_body
+    arrays = {"xs": np.array(wb.solver.xs), "us": list(wb.solver.us)}
+    arrays.update(result_extras(wb.solver, wb.builder, wb.touchdown_targets))
+    xs = np.array(ce.solver.xs)
+    frames = list(ce.sequence.frames)
+    T, nf = ce.T, len(frames)
+    active = np.zeros((T, nf), dtype=np.int8)
+    force, position = np.full((T, nf, 3), np.nan), np.full((T, nf, 3), np.nan)
+    for t, u in enumerate(ce.solver.us):
+        cs = ce.contact_sets[t]
+        for c in cs.contacts:
+            i, o = frames.index(c.frame), cs.offset(c.frame)
+            active[t, i], force[t, i], position[t, i] = 1, np.asarray(u)[o:o + 3], c.position
+    arrays.update({"kind": np.array("admm"), "centroidal_xs": xs, "centroidal_dt": np.array(ce.dt),
+                   "centroidal_com": xs[:, :3], "centroidal_linear_momentum": ce.mass * xs[:, 3:6],
+                   "centroidal_angular_momentum": xs[:, 6:], "centroidal_contact_frame_names": np.array(frames),
+                   "centroidal_contact_active": active, "centroidal_contact_force_world": force,
+                   "centroidal_contact_positions": position})
+    if terrain_boxes is not None:
+        arrays["terrain_boxes"] = np.asarray(terrain_boxes, dtype=float).reshape(-1, 6)
+    return arrays
