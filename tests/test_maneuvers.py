@@ -15,7 +15,8 @@ def solve(maneuver, max_iter=None):
 
 @pytest.fixture(scope="module", params=["anymal", "talos_legs"])
 def jump(request):
-    params = M.ANYMAL_JUMP_OBSTACLE if request.param == "anymal" else M.TALOS_LEGS_JUMP_OBSTACLE
+    """The box jumps with a symplectic Euler flight at dt (fast; the Talos-legs scenario flies by RK4 at dt/12)"""
+    params = M.ANYMAL_JUMP_OBSTACLE_EULER if request.param == "anymal" else M.TALOS_LEGS_JUMP_OBSTACLE_EULER
     maneuver = M.jump_obstacle(request.param, **params)
     solver = solve(maneuver)
     return maneuver, solver, M.metrics(maneuver, solver)
@@ -44,7 +45,7 @@ def test_jump_obstacle_flight_conserves_angular_momentum(jump):
 
 def test_jump_obstacle_rk4_flight_substeps():
     """RK4 in flight at dt/4 (4 × the flight nodes): the plan's L drift falls from 0.09 (Euler) to ~2e-5."""
-    params = dict(M.TALOS_LEGS_JUMP_OBSTACLE, flight_integrator="rk4", flight_substeps=4)
+    params = dict(M.TALOS_LEGS_JUMP_OBSTACLE_EULER, flight_integrator="rk4", flight_substeps=4)
     maneuver = M.jump_obstacle("talos_legs", **params)
     assert len(maneuver.flight_nodes) == 2 * 6 * 4
     models = maneuver.problem.running_models
@@ -65,16 +66,18 @@ def test_jump_obstacle_barrier_is_what_lifts_the_feet():
         assert solver.status == "converged"
         return M.metrics(maneuver, solver)["box_clearance"] + maneuver.box.height
 
-    high = foot_height_over_box(M.jump_obstacle("talos_legs", **M.TALOS_LEGS_JUMP_OBSTACLE))
-    low = foot_height_over_box(M.jump_obstacle("talos_legs", **dict(M.TALOS_LEGS_JUMP_OBSTACLE, box_height=0.001,
-                                                                        clearance=0.0)))
+    high = foot_height_over_box(M.jump_obstacle("talos_legs", **M.TALOS_LEGS_JUMP_OBSTACLE_EULER))
+    low = foot_height_over_box(M.jump_obstacle("talos_legs", **dict(M.TALOS_LEGS_JUMP_OBSTACLE_EULER,
+                                                                        box_height=0.001, clearance=0.0)))
     assert high >= 0.05 + 0.02 and low < high - 0.02
 
 
 @pytest.mark.parametrize("argument, value", [
     ("box_height", -0.1), ("box_depth", 0.0), ("jump_length", float("nan")), ("dt", 0.0),
     ("flying_knots", 0), ("ground_knots", 2.5), ("torque_weight", -1.0), ("box_gap", "far"),
-    ("flight_integrator", "rk45"), ("flight_substeps", 0)])
+    ("flight_integrator", "rk45"), ("flight_substeps", 0), ("flight_edge_substeps", 0), ("cone_mu_share", 1.5),
+    ("cone_weight", -1.0), ("cone_min_force", float("nan")), ("guard_weight", -1.0), ("torque_share", 0.0),
+    ("max_iter", 0), ("box_guards", "all")])
 def test_jump_obstacle_bad_parameters(argument, value):
     params = dict(M.TALOS_LEGS_JUMP_OBSTACLE, **{argument: value})
     with pytest.raises(ValueError, match=argument):
@@ -86,15 +89,62 @@ def test_jump_obstacle_too_short_for_the_box():
         M.jump_obstacle("anymal", **dict(M.ANYMAL_JUMP_OBSTACLE, jump_length=0.5))
 
 
-def test_jump_scenarios_registered_with_maneuver_extras():
+def test_talos_legs_jump_scenario_conserves_momentum_within_the_limits():
+    """The registered Talos-legs jump (RK4 flight at dt/12, stiff box guards, barriers with margins), solved
+    from the trivial warm start as `locomo solve` does: the plan's own flight states conserve L to 1e-6
+    (6e-7 measured; 0.09 with the Euler flight), inside the exact friction cone and the effort limits,
+    over the box and on its targets. ~20 s here."""
     for name in ("anymal_jump_obstacle", "talos_legs_jump_obstacle"):
         assert name in scenarios.names()
     sc = scenarios.build("talos_legs_jump_obstacle")
+    assert not sc.constrained
     solver = locomo.SolverFDDP(sc.problem)
     solver.solve(sc.init_xs, sc.init_us, sc.max_iter)
-    extras = sc.extras(solver)
-    assert extras["maneuver_landing_error"] < 0.01
-    assert extras["contact_force_world"].shape[0] == sc.problem.T
+    assert solver.status == "converged", solver.status_message
+    m = {k[len("maneuver_"):]: v for k, v in sc.extras(solver).items() if k.startswith("maneuver_")}
+    assert m["flight_angular_momentum_plan_drift"] <= 1e-6
+    assert m["flight_angular_momentum_rollout_drift"] < 1e-6
+    assert m["min_friction_margin"] >= -1e-6
+    assert m["peak_torque_over_limit"] <= 1 + 1e-6
+    assert m["landing_error"] < 0.01
+    assert m["feet_crossed_box"] and m["box_clearance"] >= 0.01  # 3.7 cm measured (guard: 3 cm)
+    assert m["flight_open_loop_orientation_error_deg"] < 0.05  # the Euler flight: 25.6°
+    assert sc.extras(solver)["contact_force_world"].shape[0] == sc.problem.T
+
+
+def test_box_guard_behind_above_past():
+    box = M.Box(1.0, 0.2, 0.1)
+    lb, ub = M.box_guard(box, 0.8, 0.1, 0.03)  # the nominal foot's front edge (0.9) before the box
+    assert ub[0] == pytest.approx(1.0 - 0.1 - 0.005) and np.all(np.isinf(lb)) and np.all(np.isinf(ub[1:]))
+    lb, ub = M.box_guard(box, 0.95, 0.1, 0.03)  # overlapping: above it
+    assert lb[2] == pytest.approx(0.13) and np.all(np.isinf(ub)) and np.all(np.isinf(lb[:2]))
+    lb, ub = M.box_guard(box, 1.31, 0.1, 0.03)  # its rear edge (1.21) past the box
+    assert lb[0] == pytest.approx(1.2 + 0.1 + 0.005) and np.all(np.isinf(ub))
+
+
+def test_jump_obstacle_guards_every_flight_node_and_its_constrained_variant():
+    """Every flight node guards every foot; constrained=True adds the hard constraints for SolverCSQP: the
+    guards as box sets, the gaits' friction cones (supports and impulses), joint and torque limits."""
+    params = dict(M.TALOS_LEGS_JUMP_OBSTACLE_EULER, flight_edge_substeps=3, box_guards="every")
+    free = M.jump_obstacle("talos_legs", **params)
+    assert not free.constrained and isinstance(free.solver(), locomo.SolverFDDP)
+    assert len(free.flight_nodes) == 12 - 2 + 2 * 3
+    models = free.problem.running_models
+    assert sum(models[k].dt for k in free.flight_nodes) == pytest.approx(12 * 0.03)
+    feet = free.builder.feet
+    for k in free.flight_nodes:
+        names = models[k].differential.costs.names
+        assert all(f"{f}_overBox" in names for f in feet)
+        assert models[k].constraints is None
+    m = M.jump_obstacle("talos_legs", constrained=True, **params)
+    assert m.constrained and isinstance(m.solver(), locomo.SolverCSQP)
+    models = m.problem.running_models
+    for k in m.flight_nodes:
+        assert all(f"{f}_boxGuard" in models[k].constraints.names for f in feet)
+        assert np.all(np.isfinite(models[k].u_ub))
+    assert all(f"{f}_contact_friction" in models[0].constraints.names for f in feet)
+    touchdown = models[m.flight_nodes[-1] + 1]
+    assert all(f"{f}_impulse_friction" in touchdown.constraints.names for f in feet)
 
 
 ASTRONAUT_SHORT = dict(turn=30.0, duration=2.0, dt=0.1, stages=1)

@@ -56,6 +56,17 @@ class Maneuver:
     # the flips' momentum consistency: the final problem's flight-node (cost sum, residual on L about
     # the CoM) pairs, inactive until a pass sets their reference to the solution's mean flight momentum
     momentum_terms: list = field(default_factory=list)
+    constrained: bool = False  # hard constraints (ConstraintStacks, control bounds): solved by SolverCSQP
+    solver_settings: dict = field(default_factory=dict)  # attributes set on the solver (CSQP's tolerances)
+
+    def solver(self, problem=None):
+        """A solver for `problem` (default the maneuver's): SolverCSQP if the maneuver is constrained,
+        else FDDP; `solver_settings` applied."""
+        solver = (locomo.SolverCSQP if self.constrained else locomo.SolverFDDP)(
+            self.problem if problem is None else problem)
+        for key, value in self.solver_settings.items():
+            setattr(solver, key, value)
+        return solver
 
     def scenario(self, verbose=True):
         """The final problem, warm-started by the continuation stages (solved here, if any)."""
@@ -63,7 +74,7 @@ class Maneuver:
         for i, build in enumerate(self.stages):
             stage = build()
             xs, us = _fit_warm_start(self, stage, xs, us)
-            solver = locomo.SolverFDDP(stage)
+            solver = self.solver(stage)
             solver.solve(xs, us, self.max_iter)
             del stage
             xs, us = list(solver.xs), list(solver.us)
@@ -72,7 +83,7 @@ class Maneuver:
                       f"{solver.iter} iterations", flush=True)
         xs, us = _fit_warm_start(self, self.problem, xs, us)
         if self.passes:  # the solves but the last one (the caller's)
-            solver = locomo.SolverFDDP(self.problem)
+            solver = self.solver()
             solver.solve(xs, us, self.max_iter)
             for i, change in enumerate(self.passes):
                 change(self, list(solver.xs))
@@ -80,7 +91,7 @@ class Maneuver:
                     solver.solve(list(solver.xs), list(solver.us), self.max_iter)
             xs, us = list(solver.xs), list(solver.us)
         return Scenario(self.name, self.problem, xs, us, max_iter=self.max_iter, dt=self.dt,
-                        extras=lambda solver: maneuver_extras(self, solver))
+                        extras=lambda solver: maneuver_extras(self, solver), constrained=self.constrained)
 
 
 def _fit_warm_start(maneuver, problem, xs, us):
@@ -95,8 +106,8 @@ def _fit_warm_start(maneuver, problem, xs, us):
 
 
 def solve_maneuver(maneuver, max_iter=None, callbacks=()):
-    """Solves the continuation stages, then the maneuver's problem, by FDDP. Returns the last solver and
-    per-stage (status, iterations, seconds)."""
+    """Solves the continuation stages, then the maneuver's problem, by FDDP (SolverCSQP if the maneuver
+    is constrained). Returns the last solver and per-stage (status, iterations, seconds)."""
     import time
 
     xs, us = maneuver.init_xs, maneuver.init_us
@@ -104,7 +115,7 @@ def solve_maneuver(maneuver, max_iter=None, callbacks=()):
     for build in maneuver.stages + [lambda: maneuver.problem]:
         problem = build()
         xs, us = _fit_warm_start(maneuver, problem, xs, us)
-        solver = locomo.SolverFDDP(problem)
+        solver = maneuver.solver(problem)
         if callbacks:
             solver.set_callbacks(list(callbacks))
         t0 = time.perf_counter()
@@ -174,30 +185,87 @@ class _TouchdownVelocity:
         return w
 
 
-class _JumpQuadruped(_TouchdownVelocity, gaits.QuadrupedGait):
+class _JumpCone:
+    """Mixin: the support nodes' friction (wrench) cone barrier weighted `cone_weight` (the gaits: 10), the
+    quadrupeds' 4-facet cone inscribed in the exact one (the gaits': circumscribed, ‖f_t‖ up to √2 μ f_n)."""
+
+    cone_weight = 1e1
+    cone_mu_share = 1.0  # the barrier's cone: μ × this (< 1: a margin for the barrier's softness)
+    cone_min_force = 0.0  # N: the barrier's least normal force
+
+    def support_cone_cost(self, costs, foot):
+        mu = self.mu * self.cone_mu_share
+        if isinstance(self, gaits.BipedGait):
+            cone = locomo.WrenchCone(self.surface_rotation, mu, self.foot_half_size, 4, True,
+                                     self.cone_min_force)  # inscribed
+            residual = locomo.ResidualContactWrenchCone(self.state, f"{foot}_contact", cone, self.nu)
+            name = f"{foot}_wrenchCone"
+        else:
+            cone = locomo.FrictionCone(self.surface_rotation, mu, 4, True, self.cone_min_force)
+            residual = locomo.ResidualContactFrictionCone(self.state, f"{foot}_contact", cone, self.nu)
+            name = f"{foot}_frictionCone"
+        costs.add(name, residual, self.cone_weight, locomo.ActivationQuadraticBarrier(cone.lb, cone.ub))
+
+
+class _JumpQuadruped(_JumpCone, _TouchdownVelocity, gaits.QuadrupedGait):
     pass
 
 
-class _JumpBiped(_TouchdownVelocity, gaits.BipedGait):
+class _JumpBiped(_JumpCone, _TouchdownVelocity, gaits.BipedGait):
     pass
 
 
 # ---------------------------------------------------------------------------------------- box jumps
+def _flight_dts(h, knots, edge_substeps):
+    """The flight's node durations: `knots` nodes of h, the first and the last split in edge_substeps."""
+    dts = [h] * knots
+    if edge_substeps > 1:
+        dts = [h / edge_substeps] * edge_substeps + dts[1:-1] + [h / edge_substeps] * edge_substeps
+    return dts
+
+
+def box_guard(box, nominal_x, half_length, clearance, margin=0.005):
+    """Where a foot must be in a flight node whose nominal foot position is `nominal_x` (m, world):
+    behind the box (its front edge ≤ box.x_min − margin), above it (sole ≥ box.height + clearance) or
+    past it (its rear edge ≥ box.x_max + margin), whichever the nominal position's foot overlaps or is
+    nearest. Returns the (lb, ub) bounds of the foot's world position; every node gets one, so that a
+    plan within them puts no foot into the box at any node."""
+    lb, ub = np.full(3, -np.inf), np.full(3, np.inf)
+    if nominal_x + half_length < box.x_min:
+        ub[0] = box.x_min - half_length - margin
+    elif nominal_x - half_length > box.x_max:
+        lb[0] = box.x_max + half_length + margin
+    else:
+        lb[2] = box.height + clearance
+    return lb, ub
+
+
 def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_height, dt, ground_knots,
                   flying_knots, clearance=0.03, foot_half_length=None, torque_weight=0.0, flight_integrator=None,
-                  flight_substeps=1, free_touchdown_velocity=False, name=None):
+                  flight_substeps=1, flight_edge_substeps=1, free_touchdown_velocity=False, cone_weight=1e1,
+                  cone_mu_share=1.0, cone_min_force=0.0, box_guards="near", guard_weight=1e6, torque_share=1.0, constrained=False, max_iter=200, name=None):
     """Take off on all feet, fly over a box and land past it on all feet.
 
     The box starts `box_gap` ahead of the most forward foot and is `box_depth` deep, `box_height` high.
     The feet land `jump_length` ahead of where they took off (all of them past the box). The flight
-    lasts 2 × flying_knots nodes: the first half tracks the CoM up to `jump_height` above its start
-    (as the jumping gait does), the second half is free; in every flight node where a foot's nominal
-    position (linear in time from takeoff to landing) is within reach of the box, a quadratic barrier
-    keeps that foot's height ≥ box_height + clearance. Takeoff and landing are on flat ground.
-    torque_weight > 0 adds a quadratic barrier on the torques beyond the robot's effort limits.
-    flight_integrator ('euler', 'rk4'; default the gait's, Euler) and flight_substeps (the flight's
-    nodes at dt / flight_substeps, as many times more of them): the flight's discretization.
-    free_touchdown_velocity: the touchdown doesn't weigh the velocities it lands with."""
+    lasts 2 × flying_knots × dt: the first half tracks the CoM up to `jump_height` above its start
+    (as the jumping gait does), the second half is free. The feet's guards against the box, quadratic
+    barriers of weight `guard_weight` (a node's cost is weighted by its dt: finer nodes need more), by
+    where a foot's nominal position (linear in time from takeoff to landing) is: box_guards='near', the
+    foot's height ≥ box_height + clearance in the nodes whose nominal position is within reach of the
+    box (half its length + 2 cm), none elsewhere; 'every', every foot in every flight node behind the
+    box, above it or past it (`box_guard`). Takeoff and landing are on flat ground.
+    cone_weight, cone_mu_share, cone_min_force: the support nodes' friction barrier (the gaits': 10, μ,
+    0 N; the quadrupeds' cone here inscribed in the exact one) on a cone of cone_mu_share × μ with
+    cone_min_force N of least normal force: margins for the barrier's softness.
+    torque_weight > 0 adds a quadratic barrier on the torques beyond torque_share × the effort limits.
+    flight_integrator ('euler', 'rk4'; default the gait's, Euler), flight_substeps (the flight's nodes at
+    dt / flight_substeps, as many times more of them) and flight_edge_substeps (the first and the last
+    flight nodes split in as many): the flight's discretization.
+    free_touchdown_velocity: the touchdown doesn't weigh the velocities it lands with.
+    constrained: hard constraints too, for SolverCSQP (`solve_maneuver` picks it): the gaits' (torque
+    limits, the exact friction cone on every support force and landing impulse, the soles' CoP, joint
+    limits) and the box guards."""
     box_height = _check("box_height", box_height, 0.0, 1.0)
     box_depth = _check("box_depth", box_depth, 0.0, 2.0)
     box_gap = _check("box_gap", box_gap, 0.0, 1.0)
@@ -209,12 +277,24 @@ def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_
     ground_knots = _check_int("ground_knots", ground_knots)
     flying_knots = _check_int("flying_knots", flying_knots)
     flight_substeps = _check_int("flight_substeps", flight_substeps, 1, 100)
+    flight_edge_substeps = _check_int("flight_edge_substeps", flight_edge_substeps, 1, 100)
+    max_iter = _check_int("max_iter", max_iter, 1, 10000)
+    cone_weight = _check("cone_weight", cone_weight, 0.0, 1e12, strict_low=False)
+    guard_weight = _check("guard_weight", guard_weight, 0.0, 1e12, strict_low=False)
+    torque_share = _check("torque_share", torque_share, 0.0, 1.0)
+    cone_mu_share = _check("cone_mu_share", cone_mu_share, 0.0, 1.0)
+    cone_min_force = _check("cone_min_force", cone_min_force, 0.0, 1e5, strict_low=False)
     if flight_integrator not in (None, "euler", "rk4"):
         raise ValueError(f"flight_integrator must be 'euler' or 'rk4', got {flight_integrator!r}")
+    if box_guards not in ("near", "every"):
+        raise ValueError(f"box_guards must be 'near' or 'every', got {box_guards!r}")
     robot = robots.load(robot_name)
     biped = robots.info(robot_name).kind == "biped"
-    builder = _JumpBiped(robot) if biped else _JumpQuadruped(robot)
+    builder = (_JumpBiped if biped else _JumpQuadruped)(robot, constrained=bool(constrained))
     builder.free_touchdown_velocity = bool(free_touchdown_velocity)
+    builder.cone_weight = cone_weight
+    builder.cone_mu_share = cone_mu_share
+    builder.cone_min_force = cone_min_force
     if foot_half_length is None:
         foot_half_length = 0.1 if biped else 0.02  # Talos' sole: 0.2 m long; point feet: the foot's radius
     touchdowns = _record_touchdowns(builder)
@@ -225,7 +305,7 @@ def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_
     front = max(p[0] for p in feet0.values()) + foot_half_length
     rear = min(p[0] for p in feet0.values()) - foot_half_length
     box = Box(front + box_gap, box_depth, box_height)
-    if rear + jump_length <= box.x_max + foot_half_length * 0:
+    if rear + jump_length <= box.x_max:
         raise ValueError(f"jump_length {jump_length} m does not carry the rear feet past the box "
                          f"(needs > {box.x_max - rear:.3f} m with box_gap {box_gap} and box_depth {box_depth})")
     step = np.array([jump_length, 0.0, 0.0])
@@ -233,24 +313,32 @@ def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_
     com[2] = builder.com(x0)[2]
     nodes = [builder.support_node(dt, builder.feet) for _ in range(ground_knots)]
     apex = np.array([jump_length / 2, 0.0, jump_height])
-    up = flying_knots * flight_substeps  # nodes up to the apex
-    flight = 2 * up
-    reach = foot_half_length + 0.02  # nominal foot positions this close to the box get the barrier
-    lb = np.array([-np.inf, -np.inf, box_height + clearance])
-    ub = np.full(3, np.inf)
+    dts = _flight_dts(dt / flight_substeps, 2 * flying_knots * flight_substeps, flight_edge_substeps)
+    starts = np.concatenate([[0.0], np.cumsum(dts)[:-1]])
+    duration = 2 * flying_knots * dt
+    reach = foot_half_length + 0.02  # box_guards 'near': nominal foot positions this close to the box
     flight_nodes = []
     ground_integrator = builder.integrator
     builder.integrator = flight_integrator or ground_integrator
-    for k in range(flight):
-        target = com + apex * (k + 1) / up if k < up else None
-        node = builder.support_node(dt / flight_substeps, [], target)
-        s = k / flight  # the node's state: s = 0 is the takeoff state (feet still on the ground)
+    for h, start in zip(dts, starts):
+        end = (start + h) / (duration / 2)  # the node's end, in half flights: the CoM tracks the apex up to 1
+        target = com + apex * end if end <= 1 + 1e-9 else None
+        node = builder.support_node(h, [], target)
+        s = start / duration  # the node's state: s = 0 is the takeoff state (feet still on the ground)
         for foot, p in feet0.items():
-            x = p[0] + s * jump_length
-            if box.x_min - reach <= x <= box.x_max + reach:
-                node.differential.costs.add(
-                    f"{foot}_overBox", locomo.ResidualFrameTranslation(builder.state, foot, np.zeros(3), builder.nu),
-                    1e6, locomo.ActivationQuadraticBarrier(lb, ub))
+            nominal = p[0] + s * jump_length
+            if box_guards == "near":
+                if not box.x_min - reach <= nominal <= box.x_max + reach:
+                    continue
+                lb, ub = np.array([-np.inf, -np.inf, box_height + clearance]), np.full(3, np.inf)
+            else:
+                lb, ub = box_guard(box, nominal, foot_half_length, clearance)
+            residual = locomo.ResidualFrameTranslation(builder.state, foot, np.zeros(3), builder.nu)
+            node.differential.costs.add(f"{foot}_overBox", residual, guard_weight,
+                                        locomo.ActivationQuadraticBarrier(lb, ub))
+            if constrained:
+                node.constraints.add(f"{foot}_boxGuard", locomo.ResidualFrameTranslation(
+                    builder.state, foot, np.zeros(3), builder.nu), locomo.BoxSet(lb, ub))
         flight_nodes.append(len(nodes))
         nodes.append(node)
     builder.integrator = ground_integrator
@@ -259,18 +347,27 @@ def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_
     settle = com + step
     nodes += [builder.support_node(dt, builder.feet, settle) for _ in range(ground_knots)]
     if torque_weight > 0:
-        add_torque_barrier(builder, nodes, torque_weight)
+        add_torque_barrier(builder, nodes, torque_weight, torque_share)
     problem = builder.problem(x0, nodes)
     init_xs = [x0] * (problem.T + 1)
     init_us = problem.quasi_static([x0] * problem.T)
-    return Maneuver(name or f"{robot_name}_jump_obstacle", builder, problem, init_xs, init_us, dt, 200,
-                    touchdowns, box, landing, flight_nodes, foot_half_length=foot_half_length)
+    return Maneuver(name or f"{robot_name}_jump_obstacle", builder, problem, init_xs, init_us, dt, max_iter,
+                    touchdowns, box, landing, flight_nodes, foot_half_length=foot_half_length,
+                    constrained=bool(constrained))
 
 
 ANYMAL_JUMP_OBSTACLE = dict(box_height=0.1, box_depth=0.05, box_gap=0.03, jump_length=0.9, jump_height=0.15,
                             dt=1e-2, ground_knots=10, flying_knots=15, torque_weight=1e3)
-TALOS_LEGS_JUMP_OBSTACLE = dict(box_height=0.05, box_depth=0.1, box_gap=0.08, jump_length=0.55, jump_height=0.1,
-                                dt=0.03, ground_knots=10, flying_knots=6, torque_weight=1e3)
+ANYMAL_JUMP_OBSTACLE_EULER = ANYMAL_JUMP_OBSTACLE
+TALOS_LEGS_JUMP_OBSTACLE_EULER = dict(box_height=0.05, box_depth=0.1, box_gap=0.08, jump_length=0.55,
+                                      jump_height=0.1, dt=0.03, ground_knots=10, flying_knots=6, torque_weight=1e3)
+# the scenario: the flight by RK4 at dt/12 (the plan's L drift 0.09 → 6e-7), box guards in every flight
+# node, stiff at those short nodes (their cost is weighted by the node's dt), the friction barrier on a
+# cone of 0.8 μ with 10 N of least normal force and the torque barrier at 0.97 × the limits (the barriers
+# are soft: their margins keep the plan inside the exact cone and the limits; docs/maneuvers.md)
+TALOS_LEGS_JUMP_OBSTACLE = dict(TALOS_LEGS_JUMP_OBSTACLE_EULER, flight_integrator="rk4", flight_substeps=12,
+                                box_guards="every", guard_weight=1e10, cone_weight=1e2, cone_mu_share=0.8,
+                                cone_min_force=10.0, torque_share=0.97)
 
 
 # ---------------------------------------------------------------------------------------- long strides
