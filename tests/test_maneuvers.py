@@ -89,14 +89,14 @@ def test_jump_obstacle_too_short_for_the_box():
         M.jump_obstacle("anymal", **dict(M.ANYMAL_JUMP_OBSTACLE, jump_length=0.5))
 
 
-def test_talos_legs_jump_scenario_conserves_momentum_within_the_limits():
-    """The registered Talos-legs jump (RK4 flight at dt/12, stiff box guards, barriers with margins), solved
+@pytest.mark.parametrize("name", ["talos_legs_jump_obstacle", "anymal_jump_obstacle"])
+def test_jump_scenario_conserves_momentum_within_the_limits(name):
+    """The registered box jumps (RK4 flights at 2.5 ms, stiff box guards, barriers with margins), solved
     from the trivial warm start as `locomo solve` does: the plan's own flight states conserve L to 1e-6
-    (6e-7 measured; 0.09 with the Euler flight), inside the exact friction cone and the effort limits,
-    over the box and on its targets. ~20 s here."""
-    for name in ("anymal_jump_obstacle", "talos_legs_jump_obstacle"):
-        assert name in scenarios.names()
-    sc = scenarios.build("talos_legs_jump_obstacle")
+    (6e-7 measured; 0.09 and 0.16 with the Euler flights), inside the exact friction cone and the effort
+    limits, over the box and on their targets. ~7 s (Talos legs, 164 nodes) and ~20 s (ANYmal, 258)."""
+    assert name in scenarios.names()
+    sc = scenarios.build(name)
     assert not sc.constrained
     solver = locomo.SolverFDDP(sc.problem)
     solver.solve(sc.init_xs, sc.init_us, sc.max_iter)

@@ -356,9 +356,17 @@ def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_
                     constrained=bool(constrained))
 
 
-ANYMAL_JUMP_OBSTACLE = dict(box_height=0.1, box_depth=0.05, box_gap=0.03, jump_length=0.9, jump_height=0.15,
-                            dt=1e-2, ground_knots=10, flying_knots=15, torque_weight=1e3)
-ANYMAL_JUMP_OBSTACLE_EULER = ANYMAL_JUMP_OBSTACLE
+ANYMAL_JUMP_OBSTACLE_EULER = dict(box_height=0.1, box_depth=0.05, box_gap=0.03, jump_length=0.9, jump_height=0.15,
+                                  dt=1e-2, ground_knots=10, flying_knots=15, torque_weight=1e3)
+# the scenario: the box 6 cm ahead of the front feet (at 3 cm, once the flight is resolved, the plan put
+# the front feet 3.8 cm into the box and asked 1.27 × the torque limits), a 0.95 m jump, pushing off for
+# 0.2 s and flying 0.5 s (0.1 s and 0.3 s: the plan pulled on the ground); the flight by RK4 at dt/4, its
+# first and last nodes split in 10, the touchdown free of velocity costs (the plan's L drift 0.16 → 6e-7);
+# guards and barriers as Talos'
+ANYMAL_JUMP_OBSTACLE = dict(ANYMAL_JUMP_OBSTACLE_EULER, box_gap=0.06, jump_length=0.95, ground_knots=20,
+                            flying_knots=25, flight_integrator="rk4", flight_substeps=4, flight_edge_substeps=10,
+                            free_touchdown_velocity=True, box_guards="every", guard_weight=1e10, cone_weight=1e3,
+                            cone_mu_share=0.8, cone_min_force=5.0, torque_share=0.97, max_iter=300)
 TALOS_LEGS_JUMP_OBSTACLE_EULER = dict(box_height=0.05, box_depth=0.1, box_gap=0.08, jump_length=0.55,
                                       jump_height=0.1, dt=0.03, ground_knots=10, flying_knots=6, torque_weight=1e3)
 # the scenario: the flight by RK4 at dt/12 (the plan's L drift 0.09 → 6e-7), box guards in every flight
