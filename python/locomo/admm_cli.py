@@ -7,7 +7,7 @@ MAX_ITERATIONS = 1000
 
 
 def add_arguments(p):
-    p.add_argument("scenario", help="talos_jump_forward or talos_legs_walk_40cm")
+    p.add_argument("scenario", help="talos_jump_forward, talos_legs_walk_40cm, anymal_jump or talos_stairs")
     p.add_argument("--iterations", type=int, default=10, help="ADMM iterations after the one-way pipeline (default 10)")
     p.add_argument("--rho-c", type=float, default=1.0, help="CoM penalty ρ_c (default 1)")
     p.add_argument("--rho-m", type=float, default=1e-2, help="momentum penalty ρ_m (default 1e-2)")
