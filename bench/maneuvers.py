@@ -218,16 +218,20 @@ MOMENTUM_STUDY = {  # the flight's discretization and costs: what they do to the
                         dict(_SOLO12_OLD, free_touchdown_velocity=True, flight_edge_substeps=10,
                              joint_velocity_limit=30.0),
                         {}],
+    # the box jumps: changes of the former (Euler) parameter sets, the last one the scenario's
     "talos_legs_jump_obstacle": [{}, dict(flight_integrator="rk4")] +
                                 [dict(flight_integrator="rk4", flight_substeps=n) for n in (4, 8)] +
-                                [dict(flight_integrator="rk4", flight_substeps=8, free_touchdown_velocity=True)],
-    "anymal_jump_obstacle": [{}, dict(flight_integrator="rk4"), dict(flight_integrator="rk4", flight_substeps=2)],
+                                [dict(flight_integrator="rk4", flight_substeps=8, free_touchdown_velocity=True),
+                                 M.TALOS_LEGS_JUMP_OBSTACLE],
+    "anymal_jump_obstacle": [{}, dict(flight_integrator="rk4"), dict(flight_integrator="rk4", flight_substeps=2),
+                             dict(M.ANYMAL_JUMP_OBSTACLE, box_gap=0.03, jump_length=0.9), M.ANYMAL_JUMP_OBSTACLE],
 }
 MOMENTUM_STUDY_BUILDERS = {
     "biped_front_flip": lambda **kw: M.flip("talos_legs", **dict(M.TALOS_LEGS_FRONT_FLIP, **kw)),
     "solo12_backflip": lambda **kw: M.flip("solo12", **dict(M.SOLO12_BACKFLIP, **kw)),
-    "talos_legs_jump_obstacle": lambda **kw: M.jump_obstacle("talos_legs", **dict(M.TALOS_LEGS_JUMP_OBSTACLE, **kw)),
-    "anymal_jump_obstacle": lambda **kw: M.jump_obstacle("anymal", **dict(M.ANYMAL_JUMP_OBSTACLE, **kw)),
+    "talos_legs_jump_obstacle": lambda **kw: M.jump_obstacle("talos_legs",
+                                                             **dict(M.TALOS_LEGS_JUMP_OBSTACLE_EULER, **kw)),
+    "anymal_jump_obstacle": lambda **kw: M.jump_obstacle("anymal", **dict(M.ANYMAL_JUMP_OBSTACLE_EULER, **kw)),
 }
 
 
@@ -239,6 +243,10 @@ def momentum_study(names):
         for kw in MOMENTUM_STUDY.get(name, []):
             row, maneuver, solver = run(name, lambda: MOMENTUM_STUDY_BUILDERS[name](**kw))
             what = ", ".join(f"{k.replace('flight_', '')} {v}" for k, v in kw.items()) or "the default"
+            if kw is M.TALOS_LEGS_JUMP_OBSTACLE or kw is M.ANYMAL_JUMP_OBSTACLE:
+                what = "the scenario's parameters"
+            elif name.endswith("_jump_obstacle"):
+                what = "former parameters" + (", " + what if kw else "")
             landing = row.get("landing_error", row.get("footstep_error"))
             lines.append(f"| {name} | {what} | {row['nodes']} | {fmt(row['converged'])} | {row['iterations_total']} | "
                          f"{row['time_s']:.1f} | {fmt(row.get('flight_angular_momentum_plan_drift'))} | "
