@@ -210,8 +210,9 @@ def mujoco_table(rows):
 
 _SOLO12_OLD = dict(free_touchdown_velocity=False, flight_edge_substeps=1, joint_velocity_limit=None)
 MOMENTUM_STUDY = {  # the flight's discretization and costs: what they do to the plan's L drift
-    "biped_front_flip": [dict(flight_substeps=n) for n in (1, 2, 4, 6)] +
-                        [dict(flight_substeps=1, flight_edge_substeps=10)],
+    "biped_front_flip": [dict(flight_substeps=n, flight_edge_substeps=1) for n in (1, 2, 4, 6)] +
+                        [dict(flight_substeps=1, flight_edge_substeps=10), dict(flight_substeps=8),
+                         dict(flight_substeps=4, flight_edge_substeps=5, flight_edge_nodes=4), {}],
     "solo12_backflip": [_SOLO12_OLD, dict(_SOLO12_OLD, flight_substeps=2), dict(_SOLO12_OLD, flight_substeps=4),
                         dict(_SOLO12_OLD, free_touchdown_velocity=True),
                         dict(_SOLO12_OLD, free_touchdown_velocity=True, flight_edge_substeps=10),

@@ -300,6 +300,12 @@ def test_flip_flight_discretization_and_touchdown_weights():
     assert b.free_touchdown_velocity and np.all(b.impulse_state_weights()[b.robot.nv:] == 0.0)
     b.free_touchdown_velocity = False
     assert np.all(b.impulse_state_weights()[b.robot.nv:] == 10.0)
+    graded = M.flip("solo12", **dict(M.SOLO12_BACKFLIP, flight_edge_substeps=4, flight_edge_nodes=3))
+    dts = [graded.problem.running_models[k].dt for k in graded.flight_nodes]
+    assert len(dts) == 40 - 6 + 2 * 3 * 4 and sum(dts) == pytest.approx(0.4)
+    assert dts[11] == pytest.approx(0.0025) and dts[12] == pytest.approx(0.01) and dts[-12] == pytest.approx(0.0025)
+    with pytest.raises(ValueError, match="flight_edge_nodes"):
+        M.flip("solo12", **dict(M.SOLO12_BACKFLIP, flight_edge_nodes=21))
 
 
 def test_flip_momentum_consistency_terms():
@@ -324,7 +330,7 @@ def test_flip_momentum_consistency_terms():
     ("turn", 0.0), ("turn", 1000.0), ("jump_length", float("nan")), ("dt", 0.0), ("flying_knots", 1),
     ("stages", 0), ("integrator", "rk45"), ("rotation_weight", 0.0), ("joint_velocity_limit", -1.0),
     ("flight_substeps", 0), ("flight_edge_substeps", 1.5), ("flight_momentum_weight", -1.0),
-    ("momentum_passes", -1)])
+    ("momentum_passes", -1), ("flight_edge_nodes", 0), ("torque_share", 1.5)])
 def test_flip_bad_parameters(argument, value):
     with pytest.raises(ValueError, match=argument):
         M.flip("solo12", **{argument: value})

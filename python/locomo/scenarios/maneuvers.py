@@ -216,12 +216,15 @@ class _JumpBiped(_JumpCone, _TouchdownVelocity, gaits.BipedGait):
 
 
 # ---------------------------------------------------------------------------------------- box jumps
-def _flight_dts(h, knots, edge_substeps):
-    """The flight's node durations: `knots` nodes of h, the first and the last split in edge_substeps."""
-    dts = [h] * knots
-    if edge_substeps > 1:
-        dts = [h / edge_substeps] * edge_substeps + dts[1:-1] + [h / edge_substeps] * edge_substeps
-    return dts
+def _flight_dts(h, knots, edge_substeps, edge_nodes=1):
+    """The flight's node durations: `knots` nodes of h, the first and the last `edge_nodes` of them split
+    in edge_substeps."""
+    if edge_substeps == 1:
+        return [h] * knots
+    if not 2 * edge_nodes <= knots:
+        raise ValueError(f"flight_edge_nodes must be ≤ half the flight's {knots} nodes, got {edge_nodes}")
+    edge = [h / edge_substeps] * (edge_substeps * edge_nodes)
+    return edge + [h] * (knots - 2 * edge_nodes) + edge
 
 
 def box_guard(box, nominal_x, half_length, clearance, margin=0.005):
@@ -473,15 +476,15 @@ class _FlipBiped(_FreeOrientation, _TouchdownVelocity, gaits.BipedGait):
 def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flying_knots=40, landed_knots=20,
          rotation_weight=1e4, torque_weight=1e2, stages=4, integrator="euler", joint_velocity_limit=None,
          flight_substeps=1, flight_edge_substeps=1, flight_momentum_weight=0.0, momentum_passes=0,
-         free_touchdown_velocity=False, name=None):
+         flight_edge_nodes=1, free_touchdown_velocity=False, torque_share=1.0, name=None):
     """Take off on all feet, turn the base `turn` degrees about the world y axis in flight (> 0: a
     front flip, nose down first; < 0: a back flip), land on all feet `jump_length` ahead, settle.
 
     Flight nodes track the base orientation Ry(θ_k), θ from 0 to `turn` linearly over the flight (the
     unwrapped rotation; weight `rotation_weight`); the landing impulse pulls the feet onto their
     targets and the base upright; the landed nodes regularize the base orientation as the gaits do
-    (the earlier nodes don't: the gaits' 500² would forbid the flip). Torques within the effort limits
-    (barrier, `torque_weight`).
+    (the earlier nodes don't: the gaits' 500² would forbid the flip). Torques within torque_share × the
+    effort limits (barrier, `torque_weight`).
     joint_velocity_limit (rad/s): a quadratic barrier on the joint velocities in the flight nodes.
     Continuation over `stages` problems: stage i < stages takes off and turns i/stages × turn over the
     flight, which ends the problem (no landing); the last is the whole maneuver. Each warm-starts the
@@ -489,8 +492,8 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
     everywhere and the quasi-static torques. (Tracking the whole 360° at once from the
     warm start cancels out: the targets beyond 180° pull the other way.)
     The flight's discretization: its nodes at dt / flight_substeps (as many times more of them), the
-    first and the last of them split in flight_edge_substeps (takeoff and touchdown: where the plans
-    move fastest and their integrator errs most). free_touchdown_velocity: the touchdown doesn't weigh
+    first and the last flight_edge_nodes of them split in flight_edge_substeps (takeoff and touchdown:
+    where the plans move fastest and their integrator errs most). free_touchdown_velocity: the touchdown doesn't weigh
     the velocities it lands with (see _TouchdownVelocity). flight_momentum_weight > 0 with
     momentum_passes: after the solve, the flight nodes and the touchdown weigh ‖L − L̄‖² (L̄: the
     solution's mean flight angular momentum about the CoM) and the problem is solved again, L̄ updated
@@ -514,8 +517,10 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
         joint_velocity_limit = _check("joint_velocity_limit", joint_velocity_limit, 0.0, 1e4)
     flight_substeps = _check_int("flight_substeps", flight_substeps, 1, 100)
     flight_edge_substeps = _check_int("flight_edge_substeps", flight_edge_substeps, 1, 100)
+    flight_edge_nodes = _check_int("flight_edge_nodes", flight_edge_nodes, 1, 1000)
     flight_momentum_weight = _check("flight_momentum_weight", flight_momentum_weight, 0.0, 1e12, strict_low=False)
     momentum_passes = _check_int("momentum_passes", momentum_passes, 0, 20)
+    torque_share = _check("torque_share", torque_share, 0.0, 1.0)
     if momentum_passes and not flight_momentum_weight > 0:
         raise ValueError("momentum_passes needs flight_momentum_weight > 0")
     robot = load_robot(robot_name)
@@ -565,7 +570,7 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
             nodes.append(node)
         if fraction < 1:
             if torque_weight > 0:
-                add_torque_barrier(builder, nodes, torque_weight)
+                add_torque_barrier(builder, nodes, torque_weight, torque_share)
             return builder.problem(x0, nodes), [], flight_nodes[:-1]
         touchdown = builder.touchdown_node(builder.feet, [gaits.FootTarget(f, landing[f]) for f in builder.feet])
         touchdown.costs.add("baseRotation", locomo.ResidualFrameRotation(builder.state, base_frame, np.eye(3), 0),
@@ -580,14 +585,11 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
         nodes += [builder.support_node(dt, builder.feet, com + step) for _ in range(landed_knots)]
         builder.free_orientation = True
         if torque_weight > 0:
-            add_torque_barrier(builder, nodes, torque_weight)
+            add_torque_barrier(builder, nodes, torque_weight, torque_share)
         return builder.problem(x0, nodes), touchdowns, flight_nodes
 
-    h = dt / flight_substeps
-    flight_dts = [h] * (flying_knots * flight_substeps)
-    if flight_edge_substeps > 1:  # the first and the last flight nodes split
-        flight_dts = [h / flight_edge_substeps] * flight_edge_substeps + flight_dts[1:-1] + \
-                     [h / flight_edge_substeps] * flight_edge_substeps
+    flight_dts = _flight_dts(dt / flight_substeps, flying_knots * flight_substeps, flight_edge_substeps,
+                             flight_edge_nodes)
     flight_starts = list(np.concatenate([[0.0], np.cumsum(flight_dts)[:-1]]))
     flight_time = float(np.sum(flight_dts))
     total = np.radians(turn)
@@ -600,8 +602,10 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
                     momentum_terms=momentum_terms, passes=[set_momentum_reference] * momentum_passes)
 
 
+# the flight at dt/4 (5 ms), its first and last nodes split in 10: the plan's L drift 6.5e-5 → 1.8e-5
+# (docs/maneuvers.md: 1e-6 would need ~1-ms nodes through the whole flight)
 TALOS_LEGS_FRONT_FLIP = dict(turn=360.0, jump_length=0.0, dt=0.02, ground_knots=25, flying_knots=30,
-                             landed_knots=20, stages=4, integrator="rk4", flight_substeps=2)
+                             landed_knots=20, stages=4, integrator="rk4", flight_substeps=4, flight_edge_substeps=10)
 # the touchdown free of velocity costs, its first and last flight nodes split in 20, the flight's joint
 # velocities within 30 rad/s: what brought the plan's momentum drift from 1.0 to 6e-7 (docs/maneuvers.md)
 SOLO12_BACKFLIP = dict(turn=-360.0, jump_length=0.0, dt=0.01, ground_knots=20, flying_knots=40, landed_knots=20,
