@@ -33,6 +33,16 @@ def test_jump_obstacle_converges_and_clears_the_box(jump):
     assert solver.gap_norm < 1e-6
 
 
+def test_joint_velocity_ratio_against_the_urdf(jump):
+    """peak_joint_velocity_over_limit: the joints' |v| over the URDF's velocity limits (not the base's)."""
+    maneuver, solver, m = jump
+    robot = maneuver.builder.robot
+    limit = np.asarray(robot.velocity_limit)[6:]
+    expected = max(np.max(np.abs(np.asarray(x)[robot.nq + 6:]) / limit) for x in solver.xs)
+    assert m["peak_joint_velocity_over_limit"] == pytest.approx(expected, rel=1e-12)
+    assert m["peak_joint_velocity_over_limit"] > 0.1  # a jump moves its legs
+
+
 def test_jump_obstacle_flight_conserves_angular_momentum(jump):
     maneuver, solver, m = jump
     # the plan's torques re-simulated by RK4 at dt/50 conserve L about the CoM, node by node and over

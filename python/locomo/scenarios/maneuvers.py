@@ -351,6 +351,7 @@ def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_
     nodes += [builder.support_node(dt, builder.feet, settle) for _ in range(ground_knots)]
     if torque_weight > 0:
         add_torque_barrier(builder, nodes, torque_weight, torque_share)
+
     problem = builder.problem(x0, nodes)
     init_xs = [x0] * (problem.T + 1)
     init_us = problem.quasi_static([x0] * problem.T)
@@ -856,6 +857,10 @@ def metrics(maneuver, solver, extras=None):
     peak = max((np.max(np.abs(u) / limit) for u in us if u.size == limit.size), default=0.0)
     out["peak_torque_over_limit"] = float(peak)
     out["peak_torque"] = float(max((np.max(np.abs(u)) for u in us if u.size), default=0.0))  # N m
+    nv = b.robot.nv
+    v_limit = np.asarray(locomo.state_limit_bounds(b.state)[1], dtype=float)[nv + 6:]
+    if v_limit.size and np.all(np.isfinite(v_limit)) and np.all(v_limit > 0):  # the joints' velocity limits
+        out["peak_joint_velocity_over_limit"] = float(max(np.max(np.abs(x[b.robot.nq + 6:]) / v_limit) for x in xs))
     force = np.asarray(extras["contact_force_world"], dtype=float)
     fz = force[..., 2]
     ft = np.linalg.norm(force[..., :2], axis=-1)
