@@ -69,8 +69,8 @@ def fmt(v, spec=".3g"):
 
 def table(rows):
     head = ("| maneuver | nodes | converged | iterations | time (s) | peak τ (N m) | τ / limit | v / limit "
-            "| friction margin | landing err (mm) | clearance (cm) | turned (°) | orient. err (°) | L drift plan | L drift RK4 "
-            "| Σ local orient. err (°) | open-loop orient. err (°) |")
+            "| friction margin | landing err (mm) | clearance (cm) | turned (°) | orient. err (°) | L drift plan "
+            "| L drift RK4 | Σ local orient. err (°) | open-loop orient. err (°) |")
     lines = [head, "|" + "---|" * 17]
     for r in rows:
         landing = r.get("landing_error", r.get("footstep_error"))
@@ -78,7 +78,8 @@ def table(rows):
             r["name"], str(r["nodes"]), fmt(r["converged"] and all(s[0] == "converged" for s in r["stages"][-1:])),
             str(r["iterations_total"]) + (f" ({len(r['stages'])} stages)" if len(r["stages"]) > 1 else ""),
             fmt(r["time_s"]), fmt(r.get("peak_torque")), fmt(r.get("peak_torque_over_limit")),
-            fmt(r.get("peak_joint_velocity_over_limit")), fmt(r.get("min_friction_margin")), fmt(None if landing is None else 1e3 * landing),
+            fmt(r.get("peak_joint_velocity_over_limit")), fmt(r.get("min_friction_margin")),
+            fmt(None if landing is None else 1e3 * landing),
             fmt(None if "box_clearance" not in r else 100 * r["box_clearance"]), fmt(r.get("turned_deg"), ".1f"),
             fmt(r.get("rotation_error_deg")), fmt(r.get("flight_angular_momentum_plan_drift")),
             fmt(r.get("flight_angular_momentum_rollout_drift")), fmt(r.get("flight_local_orientation_error_deg")),

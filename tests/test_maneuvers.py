@@ -122,6 +122,23 @@ def test_jump_scenario_conserves_momentum_within_the_limits(name):
     assert sc.extras(solver)["contact_force_world"].shape[0] == sc.problem.T
 
 
+def test_constrained_anymal_jump_meets_its_hard_constraints():
+    """constrained=True: FDDP from the trivial warm start, then SolverCSQP from its solution, on the ANYmal
+    jump with its flight at dt (90 nodes; the scenario's 2.5-ms flight takes minutes): the exact friction
+    cones, the torque limits and the box guards hold as hard constraints. ~20 s of CPU (60 s under load)."""
+    maneuver = M.jump_obstacle("anymal", **dict(M.ANYMAL_JUMP_OBSTACLE, flight_substeps=1, flight_edge_substeps=1,
+                                                constrained=True))
+    solver, log = M.solve_maneuver(maneuver)
+    assert isinstance(solver, locomo.SolverCSQP)
+    assert [status for status, _, _ in log] == ["converged", "converged"], solver.status_message  # FDDP, CSQP
+    assert solver.constraint_violation <= 1e-6 and solver.kkt <= 1e-5
+    m = M.metrics(maneuver, solver)
+    assert m["min_friction_margin"] >= -1e-6
+    assert m["peak_torque_over_limit"] <= 1 + 1e-6
+    assert m["landing_error"] < 0.01 and m["feet_crossed_box"]
+    assert m["box_clearance"] >= 0.03 - 1e-6  # a foot over the box is in a node whose guard holds it 3 cm above
+
+
 def test_box_guard_behind_above_past():
     box = M.Box(1.0, 0.2, 0.1)
     lb, ub = M.box_guard(box, 0.8, 0.1, 0.03)  # the nominal foot's front edge (0.9) before the box

@@ -58,6 +58,9 @@ class Maneuver:
     momentum_terms: list = field(default_factory=list)
     constrained: bool = False  # hard constraints (ConstraintStacks, control bounds): solved by SolverCSQP
     solver_settings: dict = field(default_factory=dict)  # attributes set on the solver (CSQP's tolerances)
+    # constrained: the final problem solved by FDDP first (it ignores the constraints and control bounds),
+    # SolverCSQP warm-started from that solution
+    fddp_first: bool = False
 
     def solver(self, problem=None):
         """A solver for `problem` (default the maneuver's): SolverCSQP if the maneuver is constrained,
@@ -82,6 +85,12 @@ class Maneuver:
                 print(f"{self.name}: continuation stage {i + 1}/{len(self.stages) + 1}: {solver.status}, "
                       f"{solver.iter} iterations", flush=True)
         xs, us = _fit_warm_start(self, self.problem, xs, us)
+        if self.constrained and self.fddp_first:
+            solver = locomo.SolverFDDP(self.problem)
+            solver.solve(xs, us, self.max_iter)
+            xs, us = list(solver.xs), list(solver.us)
+            if verbose:
+                print(f"{self.name}: FDDP warm start: {solver.status}, {solver.iter} iterations", flush=True)
         if self.passes:  # the solves but the last one (the caller's)
             solver = self.solver()
             solver.solve(xs, us, self.max_iter)
@@ -107,7 +116,8 @@ def _fit_warm_start(maneuver, problem, xs, us):
 
 def solve_maneuver(maneuver, max_iter=None, callbacks=()):
     """Solves the continuation stages, then the maneuver's problem, by FDDP (SolverCSQP if the maneuver
-    is constrained). Returns the last solver and per-stage (status, iterations, seconds)."""
+    is constrained, after an FDDP solve of the same problem if `fddp_first`). Returns the last solver and
+    per-stage (status, iterations, seconds)."""
     import time
 
     xs, us = maneuver.init_xs, maneuver.init_us
@@ -115,6 +125,12 @@ def solve_maneuver(maneuver, max_iter=None, callbacks=()):
     for build in maneuver.stages + [lambda: maneuver.problem]:
         problem = build()
         xs, us = _fit_warm_start(maneuver, problem, xs, us)
+        if problem is maneuver.problem and maneuver.constrained and maneuver.fddp_first:
+            first = locomo.SolverFDDP(problem)
+            t0 = time.perf_counter()
+            first.solve(xs, us, max_iter or maneuver.max_iter)
+            log.append((first.status, first.iter, time.perf_counter() - t0))
+            xs, us = list(first.xs), list(first.us)
         solver = maneuver.solver(problem)
         if callbacks:
             solver.set_callbacks(list(callbacks))
@@ -216,6 +232,10 @@ class _JumpBiped(_JumpCone, _TouchdownVelocity, gaits.BipedGait):
 
 
 # ---------------------------------------------------------------------------------------- box jumps
+# SolverCSQP's settings for the constrained jumps: the KKT residual's last decade below 1e-5 is at its noise
+# floor (docs/performance.md); a QP that stalls for 20 SQP iterations, not 5, before "infeasible"
+CONSTRAINED_JUMP_SETTINGS = dict(termination_tolerance=1e-5, infeasibility_window=20)
+
 def _flight_dts(h, knots, edge_substeps, edge_nodes=1):
     """The flight's node durations: `knots` nodes of h, the first and the last `edge_nodes` of them split
     in edge_substeps."""
@@ -246,7 +266,8 @@ def box_guard(box, nominal_x, half_length, clearance, margin=0.005):
 def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_height, dt, ground_knots,
                   flying_knots, clearance=0.03, foot_half_length=None, torque_weight=0.0, flight_integrator=None,
                   flight_substeps=1, flight_edge_substeps=1, free_touchdown_velocity=False, cone_weight=1e1,
-                  cone_mu_share=1.0, cone_min_force=0.0, box_guards="near", guard_weight=1e6, torque_share=1.0, constrained=False, max_iter=200, name=None):
+                  cone_mu_share=1.0, cone_min_force=0.0, box_guards="near", guard_weight=1e6, torque_share=1.0,
+                  constrain_state_limits=False, constrained=False, max_iter=200, name=None):
     """Take off on all feet, fly over a box and land past it on all feet.
 
     The box starts `box_gap` ahead of the most forward foot and is `box_depth` deep, `box_height` high.
@@ -266,9 +287,11 @@ def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_
     dt / flight_substeps, as many times more of them) and flight_edge_substeps (the first and the last
     flight nodes split in as many): the flight's discretization.
     free_touchdown_velocity: the touchdown doesn't weigh the velocities it lands with.
-    constrained: hard constraints too, for SolverCSQP (`solve_maneuver` picks it): the gaits' (torque
-    limits, the exact friction cone on every support force and landing impulse, the soles' CoP, joint
-    limits) and the box guards."""
+    constrained: hard constraints too, for SolverCSQP (`solve_maneuver` picks it, warm-started by an FDDP
+    solve of the same problem): the gaits' (torque limits, the exact friction cone on every support force
+    and landing impulse, the soles' CoP; the joint position and velocity limits only with
+    constrain_state_limits: these plans exceed the velocity limits at the takeoff and the landing,
+    docs/maneuvers.md) and the box guards."""
     box_height = _check("box_height", box_height, 0.0, 1.0)
     box_depth = _check("box_depth", box_depth, 0.0, 2.0)
     box_gap = _check("box_gap", box_gap, 0.0, 1.0)
@@ -353,11 +376,16 @@ def jump_obstacle(robot_name, box_height, box_depth, box_gap, jump_length, jump_
         add_torque_barrier(builder, nodes, torque_weight, torque_share)
 
     problem = builder.problem(x0, nodes)
+    if constrained and not constrain_state_limits:
+        for model in list(problem.running_models) + [problem.terminal_model]:
+            if model.constraints is not None and "stateLimits" in model.constraints.names:
+                model.constraints.set_active("stateLimits", False)
     init_xs = [x0] * (problem.T + 1)
     init_us = problem.quasi_static([x0] * problem.T)
     return Maneuver(name or f"{robot_name}_jump_obstacle", builder, problem, init_xs, init_us, dt, max_iter,
                     touchdowns, box, landing, flight_nodes, foot_half_length=foot_half_length,
-                    constrained=bool(constrained))
+                    constrained=bool(constrained), fddp_first=bool(constrained),
+                    solver_settings=dict(CONSTRAINED_JUMP_SETTINGS) if constrained else {})
 
 
 ANYMAL_JUMP_OBSTACLE_EULER = dict(box_height=0.1, box_depth=0.05, box_gap=0.03, jump_length=0.9, jump_height=0.15,
@@ -986,16 +1014,17 @@ def flight_momentum(maneuver, xs, us, substeps=50):
 
 # ---------------------------------------------------------------------------------------- scenarios
 def _register_jump(name, robot_name, params):
-    def build(dt=None, knots=None):
+    def build(dt=None, knots=None, constrained=False):
         p = dict(params)
         if dt is not None:
             p["dt"] = dt
         if knots is not None:
             p["flying_knots"] = knots
-        return jump_obstacle(robot_name, name=name, **p).scenario()
+        return jump_obstacle(robot_name, name=name, constrained=constrained, **p).scenario()
 
     scenario(name, f"{robot_name} jumps over a {params['box_height']:.2f} m high, {params['box_depth']:.2f} m deep "
-                   f"box (issue 19)")(build)
+                   f"box (issue 19; --constrained: hard friction, torque and box constraints, FDDP then CSQP)",
+             constrained=True)(build)
 
 
 def _astronaut_scenario(dt=None, knots=None):
