@@ -288,6 +288,13 @@ def test_infeasible_constraints_are_reported():
     assert solver.constraint_violation >= 0.99
 
 
+def test_out_of_iterations_is_not_infeasible():
+    problem, _ = _point_mass_problem(T=30)
+    solver = locomo.SolverCSQP(problem)
+    assert not solver.solve([], [], 1)
+    assert solver.status == "max_iterations" and "reached max_iter" in solver.status_message
+
+
 def test_threads_give_the_serial_solution():
     problem, _ = _point_mass_problem()
     solver = locomo.SolverCSQP(problem)

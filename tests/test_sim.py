@@ -173,17 +173,35 @@ def test_torque_limited_plan(trot_plan):
 
 
 def test_constrained_jump_stands_under_mpc():
-    """--constrained: the hard-constrained plan (SolverCSQP) within the torque and friction limits; the
-    ANYmal jump, whose published plan falls under MPC, then lands and stands (final base error < 3 cm)."""
+    """--constrained: the hard-constrained plan (SolverCSQP) within the torque and friction limits, and
+    MPC on the same constraints (SolverCSQP, standing nodes after the plan constrained too); the ANYmal
+    jump, whose published plan falls under MPC, then lands and stands (final base error < 3 cm), its feet
+    slipping < 1 cm (measured: 0.0 cm, 0.3 cm). The torques requested between ticks by the first node's
+    Riccati policy stay near the limits (1.01-1.25 × in different runs; the actuators clip them), where
+    MPC on the unconstrained plan asks 27000 ×."""
     from locomo import sim
     from locomo.sim import mpc
 
     plan = sim_plan.solve_scenario("anymal_jump", constrained=True)
     assert plan.torque_limits and plan.solver.status == "converged", plan.solver.status_message
     assert isinstance(plan.solver, locomo.SolverCSQP) and plan.solver.constraint_violation <= 1e-6
-    assert mpc.MPC(plan, sim_model.build("anymal", plan.xs[0]), 0.1).solver_class is locomo.SolverBoxFDDP
+    controller = mpc.MPC(plan, sim_model.build("anymal", plan.xs[0]), 0.1)
+    assert controller.solver_class is locomo.SolverCSQP and controller.max_iter == mpc.CSQP_MAX_ITER
+    assert controller.models[-1].nc > 0   # the standing nodes after the plan
     _, report = sim.simulate(plan, "mpc")
     assert not report["fell"] and report["final_base_error_m"] < 0.03, report
+    assert report["max_torque_ratio"] < 1.5 and report["max_slip_m"] < 0.01, report
+
+
+def test_solo12_trot_stands_only_under_constrained_mpc():
+    """Solo12's trot slips and falls under FDDP's MPC (soft friction cones, measured: fell at 0.32 s, 17 cm
+    of slip) and stands under MPC on the hard friction cones (0.1 cm, 0.5 cm of slip)."""
+    from locomo import sim
+
+    _, free = sim.simulate(sim_plan.solve_scenario("solo12_trot"), "mpc")
+    _, hard = sim.simulate(sim_plan.solve_scenario("solo12_trot", constrained=True), "mpc")
+    assert free["fell"]
+    assert not hard["fell"] and hard["final_base_error_m"] < 0.03 and hard["max_slip_m"] < 0.02, hard
 
 
 def test_open_loop_trot_falls(trot_plan):

@@ -633,9 +633,13 @@ bool SolverCSQP::solveImpl(const std::vector<VectorXd>& init_xs, const std::vect
         if (v > worst) worst = v, node = t, term = tt;
       }
       char msg[200];
-      if (violation_ <= th_primal) {
-        std::snprintf(msg, sizeof msg, "%s: the dynamics gaps stay at %.3e", iter_ >= max_iter ? "reached max_iter" : "no progress", gap_norm_);
-        finish(iter_ >= max_iter ? SolverStatus::max_iterations : SolverStatus::infeasible, msg);
+      if (no_progress < infeasibility_window) {  // out of iterations, not shown infeasible
+        std::snprintf(msg, sizeof msg, "reached max_iter (violation %.3e at node %zu, gaps %.3e)", worst, node,
+                      gap_norm_);
+        finish(SolverStatus::max_iterations, msg);
+      } else if (violation_ <= th_primal) {
+        std::snprintf(msg, sizeof msg, "no progress: the dynamics gaps stay at %.3e", gap_norm_);
+        finish(SolverStatus::infeasible, msg);
       } else {
         const ActionModel& model = node < T ? *problem_->running_models()[node] : *problem_->terminal_model();
         const char* name = term >= 0 ? model.constraints()->terms()[std::size_t(term)].name.c_str() : "control bounds";

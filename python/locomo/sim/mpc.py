@@ -3,7 +3,8 @@
 Every `period` seconds (one node: 10 ms for the quadruped gaits) the controller takes the plan's nodes
 from the current time over `horizon` seconds (≥ 0.5 s), then standing nodes after the plan (all feet in
 contact, CoM held over the final one), warm-starts from the previous solution shifted by the nodes
-elapsed (the plan's own solution for the new nodes at the end) and runs a few FDDP iterations. Between
+elapsed (the plan's own solution for the new nodes at the end) and runs a few FDDP iterations (a
+constrained plan: two SolverCSQP iterations on the same hard constraints). Between
 ticks it applies the first node's Riccati policy u₀ − K₀ (x ⊖ x₀(t)) (Crocoddyl's MPC examples; Mastalli
 et al. 2020), saturated at the effort limits by the actuators.
 """
@@ -19,6 +20,7 @@ from .controllers import Controller, policy
 HORIZON_S = 0.5
 MAX_PERIOD = 0.02   # s between two solves at most
 MAX_ITER = 3   # Solo12's trot falls with 2 (and with 4), stands with 3; ANYmal's gaits: the same with 2 or 3
+CSQP_MAX_ITER = 2  # constrained plans (SolverCSQP): 2 SQP iterations per tick (1: the bound falls)
 
 
 class MPC(Controller):
@@ -37,7 +39,7 @@ class MPC(Controller):
         dt = float(np.max(plan.dts))
         # ticks every node, or every half node for the bipeds' 30 ms nodes (at most MAX_PERIOD)
         self.period = dt / math.ceil(dt / MAX_PERIOD - 1e-9)
-        max_iter = MAX_ITER if max_iter is None else max_iter
+        max_iter = (CSQP_MAX_ITER if plan.constrained else MAX_ITER) if max_iter is None else max_iter
         if not (isinstance(max_iter, int) and 1 <= max_iter <= 100):
             raise ValueError(f"max_iter must be an integer in [1, 100], got {max_iter!r}")
         self.max_iter = max_iter
@@ -57,7 +59,10 @@ class MPC(Controller):
             from .plan import bound_torques
 
             bound_torques([stand], builder.actuation)
-        self.solver_class = locomo.SolverBoxFDDP if plan.torque_limits else locomo.SolverFDDP
+        # constrained plans: the same hard constraints in every window (friction cones, torque and joint
+        # limits), by SolverCSQP
+        self.solver_class = (locomo.SolverCSQP if plan.constrained else
+                             locomo.SolverBoxFDDP if plan.torque_limits else locomo.SolverFDDP)
         u_stand = np.asarray(stand.quasi_static(stand.createData(), x_end))
         us.append(np.zeros(0) if terminal_impulse else u_stand)   # the terminal node, now a running one
         for _ in range(standing_nodes):

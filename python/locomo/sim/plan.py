@@ -22,6 +22,7 @@ class Plan:
     builder: object = None    # the gait builder (standing nodes for MPC)
     gains: list = field(default=None)  # per node K (Crocoddyl's sign: u = u* − K (x ⊖ x*)) from a results file
     torque_limits: bool = False        # planned with the effort limits as control bounds (Box-FDDP)
+    constrained: bool = False          # planned with the hard constraints (SolverCSQP; MPC too)
 
     @property
     def duration(self):
@@ -128,7 +129,7 @@ def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None, t
     """Builds and solves a legged scenario with FDDP (warm-started from xs, us if given) → Plan.
     torque_limits: the effort limits as control bounds, solved by Box-FDDP. constrained: the scenario's
     hard constraints (torque limits, friction cones on forces and impulses, CoP, joint limits), solved by
-    SolverCSQP; MPC then tracks it with the torque limits (Box-FDDP)."""
+    SolverCSQP; MPC then re-solves its windows with the same constraints (SolverCSQP)."""
     import locomo
     from locomo import scenarios
     from locomo.scenarios import legged
@@ -145,7 +146,7 @@ def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None, t
     robot_name, gait, params = legged.SCENARIOS[name]
     sc = scenarios.build(name, constrained=constrained,
                          **{k: v for k, v in (("dt", dt), ("knots", knots)) if v is not None})
-    builder = legged.builder_for(robot_name)
+    builder = legged.builder_for(robot_name, constrained=constrained)
     torque_limits = torque_limits or constrained  # constrained nodes carry the effort limits as bounds
     if torque_limits and not constrained:
         bound_torques(list(sc.problem.running_models) + [sc.problem.terminal_model], builder.actuation)
@@ -161,6 +162,7 @@ def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None, t
         solver.solve(sc.init_xs, sc.init_us, sc.max_iter if max_iter is None else max_iter)
     plan = from_solver(name, solver, builder)
     plan.torque_limits = bool(torque_limits)
+    plan.constrained = bool(constrained)
     return plan
 
 
