@@ -612,10 +612,12 @@ bool SolverCSQP::solveImpl(const std::vector<VectorXd>& init_xs, const std::vect
       return true;
     }
     // infeasible: QP after QP fails to converge (ADMM's multipliers diverge on an infeasible QP) while
-    // the violation stops decreasing (Stellato et al. 2020 §3.4 detect it from the same divergence)
-    if (primal_ > th_primal && qp_iter_ >= max_qp_iter) {
-      if (primal_ < best_infeasibility * (1. - 1e-3)) {
-        best_infeasibility = primal_;
+    // the constraints' violation stops decreasing (Stellato et al. 2020 §3.4 detect it from the same
+    // divergence). The violation, not the primal infeasibility: gaps that close slowly are no sign of it
+    // (talos_legs_jump's stay at 2 while its violation goes 81 → 0.26 in 40 iterations).
+    if (violation_ > th_primal && qp_iter_ >= max_qp_iter) {
+      if (violation_ < best_infeasibility * (1. - 1e-3)) {
+        best_infeasibility = violation_;
         no_progress = 0;
       } else {
         ++no_progress;
@@ -637,9 +639,6 @@ bool SolverCSQP::solveImpl(const std::vector<VectorXd>& init_xs, const std::vect
         std::snprintf(msg, sizeof msg, "reached max_iter (violation %.3e at node %zu, gaps %.3e)", worst, node,
                       gap_norm_);
         finish(SolverStatus::max_iterations, msg);
-      } else if (violation_ <= th_primal) {
-        std::snprintf(msg, sizeof msg, "no progress: the dynamics gaps stay at %.3e", gap_norm_);
-        finish(SolverStatus::infeasible, msg);
       } else {
         const ActionModel& model = node < T ? *problem_->running_models()[node] : *problem_->terminal_model();
         const char* name = term >= 0 ? model.constraints()->terms()[std::size_t(term)].name.c_str() : "control bounds";

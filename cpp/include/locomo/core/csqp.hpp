@@ -52,7 +52,7 @@ class SolverCSQP : public Solver {
   bool per_term_rho = true;  // residual balancing term by term (else one ρ for all rows, as OSQP)
   double adaptive_rho_tolerance = 5.;
   std::vector<double> alphas;  // line-search step lengths in (0, 1]
-  int infeasibility_window = 5;  // unconverged QPs in a row without progress on the violation: `infeasible`
+  int infeasibility_window = 20;  // unconverged QPs in a row without progress on the violation: `infeasible`
 
  protected:
   bool solveImpl(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, int max_iter,
