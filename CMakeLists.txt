@@ -49,7 +49,8 @@ find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 
 # Core: only Eigen. Each source group is one translation unit (few TUs keep builds short).
-add_library(locomo_core STATIC cpp/src/core.cpp cpp/src/constraint.cpp cpp/src/solvers.cpp cpp/src/solver_csqp.cpp)
+add_library(locomo_core STATIC cpp/src/core/integrator.cpp cpp/src/core/constraint.cpp cpp/src/core/solver_ddp.cpp
+                               cpp/src/core/solver_csqp.cpp)
 target_include_directories(locomo_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
                                               $<INSTALL_INTERFACE:include>)
 target_link_libraries(locomo_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
@@ -68,8 +69,8 @@ target_compile_options(locomo_centroidal PRIVATE -Wall -Wextra)
 
 # Multibody: Pinocchio. Few TUs: each one that includes Pinocchio's algorithms takes ~30–80 s.
 find_package(pinocchio REQUIRED)
-add_library(locomo_multibody STATIC cpp/src/multibody_robot.cpp cpp/src/multibody_dynamics.cpp
-                                     cpp/src/multibody_residuals.cpp)
+add_library(locomo_multibody STATIC cpp/src/multibody/robot.cpp cpp/src/multibody/dynamics.cpp
+                                     cpp/src/multibody/residuals.cpp)
 target_link_libraries(locomo_multibody PUBLIC locomo_core pinocchio::pinocchio)
 target_compile_options(locomo_multibody PRIVATE -Wall -Wextra)
 
