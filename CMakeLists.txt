@@ -48,9 +48,34 @@ find_package(nanobind CONFIG REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 
-# Core: only Eigen. Each source group is one translation unit (few TUs keep builds short).
-add_library(locomo_core STATIC cpp/src/core/integrator.cpp cpp/src/core/constraint.cpp cpp/src/core/solver_ddp.cpp
-                               cpp/src/core/solver_csqp.cpp)
+# Sources mirror the headers: cpp/src/<layer>/<concept>.cpp implements cpp/include/locomo/<layer>/<concept>.hpp.
+# Unity builds (UNITY_BUILD, GROUP mode) compile the sources of one UNITY_GROUP as one translation unit;
+# sources without a group are units of their own. The groups keep full builds as short as before the
+# split (every unit pays for its headers and its own Eigen / Pinocchio template instances), and the
+# hot sources (problem, DDP, dynamics, ...) alone keep incremental rebuilds short (docs/performance.md,
+# "Build times"). LOCOMO_UNITY_BUILD=OFF compiles every source alone (checks that each includes what it uses).
+option(LOCOMO_UNITY_BUILD "Compile the C++ sources in unity groups" ON)
+function(locomo_unity_groups target)  # locomo_unity_groups(target GROUP name sources... GROUP name ...)
+  set_target_properties(${target} PROPERTIES UNITY_BUILD ${LOCOMO_UNITY_BUILD} UNITY_BUILD_MODE GROUP)
+  foreach(arg ${ARGN})
+    if(arg STREQUAL "GROUP")
+      set(next_is_name TRUE)
+    elseif(next_is_name)
+      set(group "${target}_${arg}")
+      set(next_is_name FALSE)
+    else()
+      set_source_files_properties(${arg} PROPERTIES UNITY_GROUP ${group})
+    endif()
+  endforeach()
+endfunction()
+
+# Core: only Eigen.
+add_library(locomo_core STATIC
+  cpp/src/core/state.cpp cpp/src/core/activation.cpp cpp/src/core/residual.cpp cpp/src/core/cost.cpp
+  cpp/src/core/constraint.cpp cpp/src/core/action.cpp cpp/src/core/integrator.cpp cpp/src/core/memory.cpp
+  cpp/src/core/problem.cpp cpp/src/core/models.cpp
+  cpp/src/core/solver.cpp cpp/src/core/box_qp.cpp cpp/src/core/solver_ddp.cpp cpp/src/core/solver_kkt.cpp
+  cpp/src/core/solver_csqp.cpp)
 target_include_directories(locomo_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
                                               $<INSTALL_INTERFACE:include>)
 target_link_libraries(locomo_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
@@ -60,6 +85,12 @@ if(LOCOMO_SIMD_USED STREQUAL "avx2")
   target_compile_definitions(locomo_core PUBLIC EIGEN_MAX_ALIGN_BYTES=16 EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 target_compile_options(locomo_core PRIVATE -Wall -Wextra)
+locomo_unity_groups(locomo_core
+  GROUP models cpp/src/core/state.cpp cpp/src/core/activation.cpp cpp/src/core/residual.cpp cpp/src/core/cost.cpp
+               cpp/src/core/constraint.cpp
+  GROUP actions cpp/src/core/action.cpp cpp/src/core/integrator.cpp cpp/src/core/models.cpp
+  GROUP problem cpp/src/core/problem.cpp cpp/src/core/memory.cpp
+  GROUP solvers cpp/src/core/solver.cpp cpp/src/core/box_qp.cpp cpp/src/core/solver_kkt.cpp)
 
 # Centroidal model (thesis ch. 2): only the core, one TU per concept (each compiles in seconds).
 add_library(locomo_centroidal STATIC cpp/src/centroidal/contacts.cpp cpp/src/centroidal/action.cpp
@@ -67,12 +98,27 @@ add_library(locomo_centroidal STATIC cpp/src/centroidal/contacts.cpp cpp/src/cen
 target_link_libraries(locomo_centroidal PUBLIC locomo_core)
 target_compile_options(locomo_centroidal PRIVATE -Wall -Wextra)
 
-# Multibody: Pinocchio. Few TUs: each one that includes Pinocchio's algorithms takes ~30–80 s.
+# Multibody: Pinocchio.
 find_package(pinocchio REQUIRED)
-add_library(locomo_multibody STATIC cpp/src/multibody/robot.cpp cpp/src/multibody/dynamics.cpp
-                                     cpp/src/multibody/residuals.cpp)
+add_library(locomo_multibody STATIC
+  cpp/src/multibody/robot.cpp cpp/src/multibody/robot_build.cpp cpp/src/multibody/state.cpp cpp/src/multibody/data.cpp
+  cpp/src/multibody/contacts.cpp cpp/src/multibody/dynamics.cpp cpp/src/multibody/impulse.cpp
+  cpp/src/multibody/residuals.cpp)
 target_link_libraries(locomo_multibody PUBLIC locomo_core pinocchio::pinocchio)
 target_compile_options(locomo_multibody PRIVATE -Wall -Wextra)
+# Contact and impulse dynamics share most of their Pinocchio and Eigen instances (one unit: 30 % less
+# time than two); robot_build (URDF/SRDF parsers), contacts and residuals are units of their own.
+locomo_unity_groups(locomo_multibody
+  GROUP robot cpp/src/multibody/robot.cpp cpp/src/multibody/state.cpp cpp/src/multibody/data.cpp
+  GROUP dynamics cpp/src/multibody/dynamics.cpp cpp/src/multibody/impulse.cpp)
+# Pinocchio's headers take ~5–10 s to parse: once, for every unit of the library.
+target_precompile_headers(locomo_multibody PRIVATE
+  <pinocchio/algorithm/aba-derivatives.hpp> <pinocchio/algorithm/aba.hpp> <pinocchio/algorithm/center-of-mass.hpp>
+  <pinocchio/algorithm/centroidal-derivatives.hpp> <pinocchio/algorithm/cholesky.hpp> <pinocchio/algorithm/crba.hpp>
+  <pinocchio/algorithm/frames-derivatives.hpp> <pinocchio/algorithm/frames.hpp> <pinocchio/algorithm/jacobian.hpp>
+  <pinocchio/algorithm/joint-configuration.hpp> <pinocchio/algorithm/kinematics-derivatives.hpp>
+  <pinocchio/algorithm/kinematics.hpp> <pinocchio/algorithm/rnea-derivatives.hpp> <pinocchio/algorithm/rnea.hpp>
+  <pinocchio/multibody/liegroup.hpp> <pinocchio/spatial.hpp>)
 
 # The C++ package (not part of the Python wheel): `cmake --install <build> --component cpp --prefix DIR`
 # installs the headers, the static libraries and a config for find_package(locomo), with the targets

@@ -1,18 +1,10 @@
-// Robot loading (URDF/SRDF parsers: the slowest headers to compile, kept in this one TU) and the
-// multibody state and actuation.
+// Robot: identity, per-thread Pinocchio data, joint / frame names and reference configurations.
 #include <algorithm>
 #include <atomic>
-#include <fstream>
-#include <random>
+#include <limits>
 #include <pinocchio/algorithm/center-of-mass.hpp>
-#include <pinocchio/algorithm/joint-configuration.hpp>
-#include <pinocchio/algorithm/model.hpp>
-#include <pinocchio/multibody/liegroup.hpp>
-#include <pinocchio/parsers/srdf.hpp>
-#include <pinocchio/parsers/urdf.hpp>
 
 #include "locomo/multibody/robot.hpp"
-#include "locomo/multibody/state.hpp"
 
 namespace locomo {
 
@@ -28,28 +20,7 @@ std::size_t edit_distance(const std::string& a, const std::string& b) {
   }
   return prev[b.size()];
 }
-bool file_exists(const std::string& path) { return std::ifstream(path).good(); }
 
-// Copies, joint by joint (matched by name), the per-joint parameters that model-building algorithms may
-// not carry over: rotor parameters, armature and the reference configurations.
-void copy_joint_parameters(const pinocchio::Model& from, pinocchio::Model& to) {
-  to.referenceConfigurations.clear();
-  for (const auto& kv : from.referenceConfigurations) {
-    VectorXd q = pinocchio::neutral(to);
-    for (pinocchio::JointIndex j = 1; j < pinocchio::JointIndex(to.njoints); ++j) {
-      const auto i = from.getJointId(to.names[j]);
-      q.segment(to.idx_qs[j], to.nqs[j]) = kv.second.segment(from.idx_qs[i], from.nqs[i]);
-    }
-    to.referenceConfigurations[kv.first] = q;
-  }
-  for (pinocchio::JointIndex j = 1; j < pinocchio::JointIndex(to.njoints); ++j) {
-    const auto i = from.getJointId(to.names[j]);
-    const int iv = to.idx_vs[j], nv = to.nvs[j], jv = from.idx_vs[i];
-    to.armature.segment(iv, nv) = from.armature.segment(jv, nv);
-    to.rotorInertia.segment(iv, nv) = from.rotorInertia.segment(jv, nv);
-    to.rotorGearRatio.segment(iv, nv) = from.rotorGearRatio.segment(jv, nv);
-  }
-}
 }  // namespace
 
 std::vector<std::string> closest_names(const std::string& name, const std::vector<std::string>& candidates,
@@ -75,32 +46,6 @@ std::string unknown_name_message(const std::string& kind, const std::string& nam
     for (std::size_t i = 0; i < close.size(); ++i) msg += (i ? ", " : "") + close[i];
   }
   return msg;
-}
-
-std::shared_ptr<Robot> Robot::fromURDF(const std::string& urdf, const std::string& srdf, bool floating_base,
-                                       const std::string& name) {
-  if (!file_exists(urdf)) throw std::invalid_argument("URDF file not found: '" + urdf + "'");
-  if (!srdf.empty() && !file_exists(srdf)) throw std::invalid_argument("SRDF file not found: '" + srdf + "'");
-  pinocchio::Model model;
-  try {
-    if (floating_base)
-      pinocchio::urdf::buildModel(urdf, pinocchio::JointModelFreeFlyer(), model);
-    else
-      pinocchio::urdf::buildModel(urdf, model);
-    if (!srdf.empty()) {
-      pinocchio::srdf::loadReferenceConfigurations(model, srdf, false);
-      try {
-        pinocchio::srdf::loadRotorParameters(model, srdf, false);
-        // reflected rotor inertia, as example-robot-data's loaders set it
-        model.armature = model.rotorInertia.cwiseProduct(model.rotorGearRatio.cwiseAbs2());
-      } catch (const std::exception&) {
-        // rotor parameters are optional
-      }
-    }
-  } catch (const std::exception& e) {
-    throw std::invalid_argument("cannot build a model from '" + urdf + "': " + e.what());
-  }
-  return std::make_shared<Robot>(std::move(model), name.empty() ? model.name : name);
 }
 
 Robot::Robot(pinocchio::Model model, std::string name) : model_(std::move(model)), name_(std::move(name)) {
@@ -170,69 +115,6 @@ pinocchio::Data& Robot::node_workspace() const {
   return d;
 }
 
-std::shared_ptr<Robot> Robot::reduced(const std::vector<std::string>& locked_joints, const VecRef& reference_q,
-                                      const std::string& name) const {
-  check_vector("reference configuration", reference_q, model_.nq);
-  std::vector<pinocchio::JointIndex> ids;
-  for (const auto& j : locked_joints) {
-    const auto id = joint_id(j);
-    if (id == 1 && floating_base_) throw std::invalid_argument("cannot lock the floating base joint '" + j + "'");
-    ids.push_back(id);
-  }
-  pinocchio::Model reduced_model;
-  pinocchio::buildReducedModel(model_, ids, reference_q, reduced_model);
-  copy_joint_parameters(model_, reduced_model);
-  return std::make_shared<Robot>(std::move(reduced_model), name.empty() ? name_ : name);
-}
-
-std::shared_ptr<Robot> Robot::without_subtrees(const std::vector<std::string>& subtree_roots,
-                                               bool append_frame_inertias, const std::string& name) const {
-  using pinocchio::JointIndex;
-  const auto n = std::size_t(model_.njoints);
-  std::vector<bool> removed(n, false);
-  for (const auto& j : subtree_roots) {
-    const auto id = joint_id(j);
-    if (id == 1) throw std::invalid_argument("cannot remove the root joint '" + j + "'");
-    removed[id] = true;
-  }
-  // joints are ordered parents first: a joint is removed with its parent
-  for (JointIndex i = 1; i < n; ++i) removed[i] = removed[i] || removed[model_.parents[i]];
-
-  pinocchio::Model out;
-  out.name = model_.name;
-  out.gravity = model_.gravity;
-  std::vector<JointIndex> new_id(n, 0);
-  for (JointIndex i = 1; i < n; ++i) {
-    if (removed[i]) continue;
-    const auto& m = model_;
-    const int iq = m.idx_qs[i], nq = m.nqs[i], iv = m.idx_vs[i], nv = m.nvs[i];
-    new_id[i] = out.addJoint(new_id[m.parents[i]], m.joints[i], m.jointPlacements[i], m.names[i],
-                             m.lowerEffortLimit.segment(iv, nv), m.upperEffortLimit.segment(iv, nv),
-                             m.lowerVelocityLimit.segment(iv, nv), m.upperVelocityLimit.segment(iv, nv),
-                             m.lowerPositionLimit.segment(iq, nq), m.upperPositionLimit.segment(iq, nq),
-                             m.positionLimitMargin.segment(iq, nq), m.lowerDryFrictionLimit.segment(iv, nv),
-                             m.upperDryFrictionLimit.segment(iv, nv), m.damping.segment(iv, nv));
-    out.appendBodyToJoint(new_id[i], m.inertias[i], pinocchio::SE3::Identity());
-  }
-  std::vector<pinocchio::FrameIndex> new_frame(model_.frames.size(), 0);
-  for (std::size_t f = 1; f < model_.frames.size(); ++f) {  // frame 0 is the universe
-    pinocchio::Frame frame = model_.frames[f];
-    if (removed[frame.parentJoint]) continue;
-    frame.parentJoint = new_id[frame.parentJoint];
-    frame.parentFrame = new_frame[frame.parentFrame];
-    new_frame[f] = out.addFrame(frame, append_frame_inertias);
-  }
-  copy_joint_parameters(model_, out);
-  return std::make_shared<Robot>(std::move(out), name.empty() ? name_ : name);
-}
-
-std::shared_ptr<Robot> Robot::with_gravity(const VecRef& gravity, const std::string& name) const {
-  check_vector("gravity", gravity, 3);
-  pinocchio::Model out = model_;
-  out.gravity.linear(gravity);
-  return std::make_shared<Robot>(std::move(out), name.empty() ? name_ : name);
-}
-
 std::vector<std::string> Robot::joint_names() const {
   return std::vector<std::string>(model_.names.begin() + 1, model_.names.end());
 }
@@ -274,168 +156,4 @@ void Robot::add_reference_configuration(const std::string& config_name, const Ve
   model_.referenceConfigurations[config_name] = q;
 }
 
-// ---------------------------------------------------------------- StateMultibody
-StateMultibody::StateMultibody(std::shared_ptr<Robot> robot)
-    : State(robot ? robot->nq() : 0, robot ? robot->nv() : 0, robot ? 2 * robot->nv() : 0), robot_(std::move(robot)) {
-  if (!robot_) throw std::invalid_argument("StateMultibody: robot is null");
-  const auto& m = model();
-  for (pinocchio::JointIndex j = 1; j < pinocchio::JointIndex(m.njoints); ++j) {
-    const auto& joint = m.joints[j];
-    const bool identity = joint.nv() == 1 && (joint.nq() == 1 || joint.nq() == 2);  // R or SO(2)
-    if (!identity) dense_jacobian_block_ = std::max(dense_jacobian_block_, joint.idx_v() + joint.nv());
-  }
-  free_flyer_then_1dof_ = robot_->floating_base() && m.joints[1].shortname() == "JointModelFreeFlyer" &&
-                          dense_jacobian_block_ == 6;
-  free_flyer_then_vector_ = free_flyer_then_1dof_ && nq_ - 7 == nv_ - 6;  // no SO(2) joint
-}
-
-namespace {
-const pinocchio::SpecialEuclideanOperationTpl<3, double> kSE3;  // the free-flyer's Lie group
-pinocchio::ArgumentPosition argument(Argument wrt) {
-  return wrt == Argument::first ? pinocchio::ARG0 : pinocchio::ARG1;
-}
-}  // namespace
-
-VectorXd StateMultibody::zero() const {
-  VectorXd x = VectorXd::Zero(nx_);
-  x.head(nq_) = pinocchio::neutral(model());
-  return x;
-}
-
-VectorXd StateMultibody::rand(std::uint64_t seed) const {
-  const auto& m = model();
-  std::mt19937_64 generator(seed);
-  std::uniform_real_distribution<double> uniform(0., 1.);
-  VectorXd x(nx_);
-  for (Eigen::Index i = 0; i < nq_; ++i) {
-    double lb = m.lowerPositionLimit[i], ub = m.upperPositionLimit[i];
-    if (!std::isfinite(lb) || lb < -1e10) lb = -1.;  // unbounded coordinates (base, continuous joints)
-    if (!std::isfinite(ub) || ub > 1e10) ub = 1.;
-    x[i] = lb + (ub - lb) * uniform(generator);
-  }
-  VectorXd q = x.head(nq_);
-  pinocchio::normalize(m, q);  // unit quaternions and unit complex numbers of SO(2) joints
-  x.head(nq_) = q;
-  for (Eigen::Index i = nq_; i < nx_; ++i) x[i] = 2. * uniform(generator) - 1.;
-  return x;
-}
-
-void StateMultibody::check_state(std::string_view name, const VecRef& x) const {
-  State::check_state(name, x);
-  constexpr double tolerance = 1e-5;
-  if (!pinocchio::isNormalized(model(), x.head(nq_), tolerance))
-    throw std::invalid_argument(std::string(name) + ": its configuration is not normalized (a quaternion or SO(2) "
-                                "unit complex number of norm ≠ 1, e.g. all zeros; use pinocchio.normalize)");
-}
-
-bool StateMultibody::compatible_with(const State& other) const {
-  const auto* o = dynamic_cast<const StateMultibody*>(&other);
-  return o && o->robot_->fingerprint() == robot_->fingerprint();
-}
-
-std::string StateMultibody::describe() const {
-  return "robot '" + robot_->name() + "' (nq " + std::to_string(nq_) + ", nv " + std::to_string(nv_) + ")";
-}
-
-VectorXd StateMultibody::rand() const {
-  const auto& m = model();
-  VectorXd lb = m.lowerPositionLimit, ub = m.upperPositionLimit;
-  for (Eigen::Index i = 0; i < lb.size(); ++i) {  // unbounded coordinates (base, continuous joints)
-    if (!std::isfinite(lb[i]) || lb[i] < -1e10) lb[i] = -1.;
-    if (!std::isfinite(ub[i]) || ub[i] > 1e10) ub[i] = 1.;
-  }
-  VectorXd x(nx_);
-  x.head(nq_) = pinocchio::randomConfiguration(m, lb, ub);
-  x.tail(nv_) = VectorXd::Random(nv_);
-  return x;
-}
-
-void StateMultibody::integrate(const VecRef& x, const VecRef& dx, VecOut xout) const {
-  if (free_flyer_then_vector_) {
-    kSE3.integrate(x.head<7>(), dx.head<6>(), xout.head<7>());
-    xout.segment(7, nq_ - 7) = x.segment(7, nq_ - 7) + dx.segment(6, nv_ - 6);
-  } else {
-    pinocchio::integrate(model(), x.head(nq_), dx.head(nv_), xout.head(nq_));
-  }
-  xout.tail(nv_) = x.tail(nv_) + dx.tail(nv_);
-}
-
-void StateMultibody::diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const {
-  if (free_flyer_then_vector_) {
-    kSE3.difference(x0.head<7>(), x1.head<7>(), dxout.head<6>());
-    dxout.segment(6, nv_ - 6) = x1.segment(7, nq_ - 7) - x0.segment(7, nq_ - 7);
-  } else {
-    pinocchio::difference(model(), x0.head(nq_), x1.head(nq_), dxout.head(nv_));
-  }
-  dxout.tail(nv_) = x1.tail(nv_) - x0.tail(nv_);
-}
-
-void StateMultibody::Jintegrate(const VecRef& x, const VecRef& dx, MatOut J, Argument wrt) const {
-  J.setZero();
-  JintegrateQ(x, dx, J.topLeftCorner(nv_, nv_), wrt);
-  J.bottomRightCorner(nv_, nv_).diagonal().setOnes();
-}
-
-void StateMultibody::Jdiff(const VecRef& x0, const VecRef& x1, MatOut J, Argument wrt) const {
-  J.setZero();
-  JdiffQ(x0, x1, J.topLeftCorner(nv_, nv_), wrt);
-  J.bottomRightCorner(nv_, nv_).diagonal().setConstant(wrt == Argument::first ? -1. : 1.);
-}
-
-void StateMultibody::JintegrateQ(const VecRef& x, const VecRef& dx, MatOut Jq, Argument wrt) const {
-  if (free_flyer_then_1dof_) {  // blockdiag(D, I): 1-dof joints integrate with unit Jacobians
-    Jq.setIdentity();
-    kSE3.dIntegrate(x.head<7>(), dx.head<6>(), Jq.topLeftCorner<6, 6>(), argument(wrt));
-    return;
-  }
-  Jq.setZero();  // Pinocchio writes the joints' diagonal blocks only
-  pinocchio::dIntegrate(model(), x.head(nq_), dx.head(nv_), Jq, argument(wrt));
-}
-
-void StateMultibody::JdiffQ(const VecRef& x0, const VecRef& x1, MatOut Jq, Argument wrt) const {
-  Jq.setZero();
-  if (free_flyer_then_1dof_) {  // blockdiag(D, ∓I): ∂(q1 − q0) of a 1-dof joint is −1 or +1
-    Jq.diagonal().tail(nv_ - 6).setConstant(wrt == Argument::first ? -1. : 1.);
-    kSE3.dDifference(x0.head<7>(), x1.head<7>(), Jq.topLeftCorner<6, 6>(), argument(wrt));
-    return;
-  }
-  pinocchio::dDifference(model(), x0.head(nq_), x1.head(nq_), Jq, argument(wrt));
-}
-
-// ---------------------------------------------------------------- Actuation
-Actuation::Actuation(std::shared_ptr<StateMultibody> state, const MatRef& selection)
-    : state_(std::move(state)), S_(selection) {
-  if (!state_) throw std::invalid_argument("Actuation: state is null");
-  check_size("actuation selection rows", selection.rows(), state_->nv());
-  check_finite("actuation selection", selection);
-  const long nu = selection.cols(), nv = selection.rows();
-  selects_last_joints_ = nu <= nv && selection.topRows(nv - nu).isZero(0.) &&
-                         selection.bottomRows(nu).isIdentity(0.);
-}
-std::shared_ptr<Actuation> Actuation::floatingBase(std::shared_ptr<StateMultibody> state) {
-  if (!state || !state->robot()->floating_base())
-    throw std::invalid_argument("floating-base actuation needs a robot with a free-flyer root joint");
-  const int nv = state->nv();
-  MatrixXd S = MatrixXd::Zero(nv, nv - 6);
-  S.bottomRows(nv - 6).setIdentity();
-  return std::make_shared<Actuation>(state, S);
-}
-std::shared_ptr<Actuation> Actuation::full(std::shared_ptr<StateMultibody> state) {
-  if (!state) throw std::invalid_argument("Actuation: state is null");
-  return std::make_shared<Actuation>(state, MatrixXd::Identity(state->nv(), state->nv()));
-}
-
-}  // namespace locomo
-
-#include "locomo/multibody/data.hpp"
-namespace locomo {
-ContactForceData& DataCollectorMultibody::contact(const std::string& name) const {
-  std::vector<std::string> names;
-  if (contacts)
-    for (auto& c : *contacts) {
-      if (c.name == name) return c;
-      names.push_back(c.name);
-    }
-  throw std::invalid_argument(unknown_name_message("contact", name, names));
-}
 }  // namespace locomo

@@ -100,13 +100,16 @@ void inverse_from_cholesky(const In& L, Scratch&& X, Out&& inverse) {
   inverse.noalias() = X.transpose() * X;
 }
 
-/// Products with the k × k tangent block D of a floating base (k = 6: fixed-size coefficient kernels,
-/// which beat a general matrix product's set-up at this size; any k otherwise).
+/// Size of a free-flyer's tangent block (SE(3)): the D products below use fixed-size kernels at it.
+constexpr Eigen::Index kFreeFlyerTangent = 6;
+
+/// Products with the k × k tangent block D of a floating base (k = kFreeFlyerTangent: fixed-size
+/// coefficient kernels, which beat a general matrix product's set-up at this size; any k otherwise).
 ///   D_times: out = s D X,   add_Dt_times: out += s Dᵀ X (k rows),   times_D: out = s X D (k columns).
 template <class DBlock, class In, class Out>
 void D_times(const DBlock& D, double s, const In& X, Out&& out) {
-  if (D.rows() == 6) {
-    const Eigen::Matrix<double, 6, 6> sD = s * D;
+  if (D.rows() == kFreeFlyerTangent) {
+    const Eigen::Matrix<double, kFreeFlyerTangent, kFreeFlyerTangent> sD = s * D;
     out.noalias() = sD.lazyProduct(X);
   } else {
     out.noalias() = s * D * X;
@@ -114,8 +117,8 @@ void D_times(const DBlock& D, double s, const In& X, Out&& out) {
 }
 template <class DBlock, class In, class Out>
 void add_Dt_times(const DBlock& D, double s, const In& X, Out&& out) {
-  if (D.rows() == 6) {
-    const Eigen::Matrix<double, 6, 6> sDt = s * D.transpose();
+  if (D.rows() == kFreeFlyerTangent) {
+    const Eigen::Matrix<double, kFreeFlyerTangent, kFreeFlyerTangent> sDt = s * D.transpose();
     out.noalias() += sDt.lazyProduct(X);
   } else {
     out.noalias() += s * D.transpose() * X;
@@ -123,8 +126,8 @@ void add_Dt_times(const DBlock& D, double s, const In& X, Out&& out) {
 }
 template <class In, class DBlock, class Out>
 void times_D(const In& X, const DBlock& D, double s, Out&& out) {
-  if (D.rows() == 6) {
-    const Eigen::Matrix<double, 6, 6> sD = s * D;
+  if (D.rows() == kFreeFlyerTangent) {
+    const Eigen::Matrix<double, kFreeFlyerTangent, kFreeFlyerTangent> sD = s * D;
     out.noalias() = X.lazyProduct(sD);
   } else {
     out.noalias() = s * X * D;
