@@ -51,9 +51,9 @@ find_package(OpenMP REQUIRED COMPONENTS CXX)
 # Sources mirror the headers: cpp/src/<layer>/<concept>.cpp implements cpp/include/locomo/<layer>/<concept>.hpp.
 # Unity builds (UNITY_BUILD, GROUP mode) compile the sources of one UNITY_GROUP as one translation unit;
 # sources without a group are units of their own. The groups keep full builds as short as before the
-# split (every unit pays for its headers and its own Eigen / Pinocchio template instances), and the
-# hot sources (problem, DDP, dynamics, ...) alone keep incremental rebuilds short (docs/performance.md,
-# "Build times"). LOCOMO_UNITY_BUILD=OFF compiles every source alone (checks that each includes what it uses).
+# split (every unit pays for its headers and its own Eigen / Pinocchio template instances); small groups
+# keep incremental rebuilds short (docs/performance.md, "Build times"). LOCOMO_UNITY_BUILD=OFF compiles
+# every source alone (checks that each includes what it uses).
 option(LOCOMO_UNITY_BUILD "Compile the C++ sources in unity groups" ON)
 function(locomo_unity_groups target)  # locomo_unity_groups(target GROUP name sources... GROUP name ...)
   set_target_properties(${target} PROPERTIES UNITY_BUILD ${LOCOMO_UNITY_BUILD} UNITY_BUILD_MODE GROUP)
@@ -106,7 +106,7 @@ add_library(locomo_multibody STATIC
   cpp/src/multibody/residuals.cpp)
 target_link_libraries(locomo_multibody PUBLIC locomo_core pinocchio::pinocchio)
 target_compile_options(locomo_multibody PRIVATE -Wall -Wextra)
-# Contact and impulse dynamics share most of their Pinocchio and Eigen instances (one unit: 30 % less
+# Contact and impulse dynamics share most of their Pinocchio and Eigen instances (one unit: a third less
 # time than two); robot_build (URDF/SRDF parsers), contacts and residuals are units of their own.
 locomo_unity_groups(locomo_multibody
   GROUP robot cpp/src/multibody/robot.cpp cpp/src/multibody/state.cpp cpp/src/multibody/data.cpp
