@@ -228,7 +228,7 @@ def solve_whole_body(args):
           f"{'' if feasibility else ' without the feasibility cost'}, then {robot} tracking it "
           f"({levels.whole_body.problem.T} nodes), FDDP, max {max_iter} iterations each", flush=True)
     levels.whole_body.problem.nthreads = args.threads
-    phi_c, phi_l, errors, timings = tracking.track(levels, centroidal_iter=max_iter, whole_body_iter=max_iter)
+    _, _, errors, timings = tracking.track(levels, centroidal_iter=max_iter, whole_body_iter=max_iter)
     wb = levels.whole_body.solver
     converged = timings["centroidal"]["converged"] and timings["whole_body"]["converged"]
     summary = {
