@@ -70,8 +70,9 @@ def run(args):
         arrays, summary = sim_run.simulate(plan, args.controller, args.duration)
     except ValueError as e:
         raise CliError(str(e).splitlines()[0]) from e
-    stem = f"{plan.name}_sim_{args.controller}" + ("_constrained" if args.constrained else
-                                                   "_torque_limited" if args.torque_limits else "")
+    # the plan's own flags: a results file of `locomo solve --constrained` is a constrained plan
+    stem = f"{plan.name}_sim_{args.controller}" + ("_constrained" if plan.constrained else
+                                                   "_torque_limited" if plan.torque_limits else "")
     try:
         npz, _ = results.save(args.out, stem, arrays, summary)
     except results.ResultsError as e:
