@@ -26,8 +26,8 @@ def add_arguments(p):
 
 
 def run(args):
-    from locomo import admm, results, tracking
-    from locomo.cli import CliError
+    from locomo import admm, tracking
+    from locomo.cli import CliError, save_results
 
     if args.scenario not in tracking.SCENARIOS:
         raise CliError(f"unknown scenario '{args.scenario}' (admm knows: {', '.join(tracking.SCENARIOS)})")
@@ -81,10 +81,7 @@ def run(args):
         "history_dual": np.array([e["dual"] for e in result.residual_history]),
     }
     name = f"admm_{args.scenario}"
-    try:
-        npz, _ = results.save(args.out, name, arrays, summary)
-    except results.ResultsError as e:
-        raise CliError(str(e)) from e
+    npz = save_results(args.out, name, arrays, summary)
     print(f"one way: CoM {1e3 * one['com']:.1f} mm, momentum {1e2 * one['momentum']:.2f} %; after "
           f"{result.iterations} iterations: CoM {1e3 * fin['com']:.1f} mm, momentum {1e2 * fin['momentum']:.2f} % "
           f"({result.total_time:.1f} s)")

@@ -73,6 +73,16 @@ def parser():
     return p
 
 
+def save_results(out, name, arrays, summary):
+    """locomo.results.save (the npz + JSON pair, atomically), its errors as CliError; → the npz path."""
+    from locomo import results
+
+    try:
+        return results.save(out, name, arrays, summary)[0]
+    except results.ResultsError as e:
+        raise CliError(str(e)) from e
+
+
 def check_range(flag, value, low, high):
     if value is not None and not (low <= value <= high):
         raise CliError(f"{flag} must be in [{low}, {high}], got {value}")
@@ -116,7 +126,6 @@ def list_scenarios():
 
 def solve(args):
     import locomo
-    from locomo import results
 
     check_range("--threads", args.threads, 1, MAX_THREADS)
     check_range("--max-iter", args.max_iter, 0, MAX_ITERATIONS)
@@ -179,10 +188,7 @@ def solve(args):
         arrays.update(sc.extras(solver))
     measures = sc.summary(solver) if sc.summary is not None else {}
     summary.update(measures)
-    try:
-        npz, _ = results.save(args.out, sc.name, arrays, summary)
-    except results.ResultsError as e:
-        raise CliError(str(e)) from e
+    npz = save_results(args.out, sc.name, arrays, summary)
     print(f"\n{'converged' if converged else 'NOT converged'} ({solver.status}: {solver.status_message})")
     print(f"iterations {solver.iter}, cost {solver.cost:.8g}, gaps {solver.gap_norm:.2e}, "
           f"wall {wall:.3f} s, {summary['ms_per_iteration']:.2f} ms/iteration")
@@ -199,7 +205,7 @@ def solve_whole_body(args):
     """`locomo solve NAME --whole-body`: the centroidal plan of NAME's contact sequence, then the whole
     body tracking its CoM, momentum and forces on the same knots (`locomo.tracking.track`); saves both
     levels (viewer kind `admm`) and the tracking errors."""
-    from locomo import results, tracking
+    from locomo import tracking
     from locomo.scenarios import centroidal as centroidal_scenarios
 
     if args.scenario == "talos_stairs_handrail":
@@ -240,10 +246,7 @@ def solve_whole_body(args):
     }
     arrays = tracking.result_arrays(levels, centroidal_scenarios.SEQUENCES[args.scenario][3])
     arrays.update(com_error_per_knot=errors["com_per_knot"], momentum_error_per_knot=errors["momentum_per_knot"])
-    try:
-        npz, _ = results.save(args.out, name, arrays, summary)
-    except results.ResultsError as e:
-        raise CliError(str(e)) from e
+    npz = save_results(args.out, name, arrays, summary)
     print(f"centroidal: {timings['centroidal']['iterations']} iterations, {timings['centroidal']['time']:.3f} s; "
           f"whole body: {timings['whole_body']['iterations']} iterations, {timings['whole_body']['time']:.2f} s "
           f"(stop {wb.stop:.2e}, gaps {wb.gap_norm:.2e})")

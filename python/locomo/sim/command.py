@@ -57,8 +57,7 @@ def load_plan(target, torque_limits=False, constrained=False):
 def run(args):
     import numpy as np
 
-    from locomo import results
-    from locomo.cli import CliError
+    from locomo.cli import CliError, save_results
 
     from . import run as sim_run
 
@@ -73,10 +72,7 @@ def run(args):
     # the plan's own flags: a results file of `locomo solve --constrained` is a constrained plan
     stem = f"{plan.name}_sim_{args.controller}" + ("_constrained" if plan.constrained else
                                                    "_torque_limited" if plan.torque_limits else "")
-    try:
-        npz, _ = results.save(args.out, stem, arrays, summary)
-    except results.ResultsError as e:
-        raise CliError(str(e)) from e
+    npz = save_results(args.out, stem, arrays, summary)
     if not args.no_plots:
         from .report import plot
 
