@@ -12,6 +12,11 @@ form of Boyd et al. 2010 (§3.1.1), with Φ_d the scaled dual:
             Φ_d ← Φ_d + Φ_c − Φ_l
     until the primal residual ‖Φ_c − Φ_l‖ and the dual residual ρ ‖Φ_l^k − Φ_l^{k−1}‖ are small.
 
+Before each centroidal solve its model takes the whole body's discretization defects from the last Φ_l
+(tracking.CentroidalLevel.set_defects): the symplectic-Euler whole body follows Newton–Euler only up
+to O(dt²) terms per knot, which the plain centroidal model cannot represent (the consensus set would be
+empty: the jump's mismatch stalled at 16.7 mm, 6.6 % without them; docs/admm.md).
+
 The tracking weights are the penalties ρ = (ρ_c, ρ_m, ρ_λ) = (1, 1e-2, 1e-4) (thesis 5.5.2) times
 `Penalties.scale`. Each subproblem keeps its problem and warm-starts from its previous solution: only
 the references (and, with adaptive ρ, the weights) of the nodes' tracking terms change.
@@ -44,6 +49,11 @@ class ADMMResult:
     com_paths: list = field(default_factory=list)   # per iteration (0 = one way): (Φ_c com, Φ_l com)
     total_time: float = 0.0
     converged: bool = False
+    # constrained=True: the final whole-body solve under the hard constraints (SolverCSQP): its status,
+    # iterations, time, gaps and limit ratios (tracking.WholeBodyLevel.limits); `unconstrained` the
+    # mismatch and limits (key `limits`) before it (the last ADMM iteration's FDDP solution)
+    constrained: dict = None
+    unconstrained: dict = None
 
     @property
     def centroidal(self):
@@ -72,7 +82,8 @@ def _rescale(phi: Phi, factors):
 def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init: str = "difference",
           adaptive: bool = False, tolerance=None, centroidal_iter: int = 100, whole_body_iter: int = 100,
           callback=None, balance_mu: float = 10.0, balance_tau: float = 2.0,
-          whole_body_stop=None) -> ADMMResult:
+          whole_body_stop=None, constrained: bool = False, constrained_iter: int = 200,
+          defect_correction: bool = True) -> ADMMResult:
     """Runs ADMM on `levels` (tracking.build_levels, or a scenario name of tracking.SCENARIOS).
 
     iterations: the ADMM iterations after the one-way initialization (≥ 1). tolerance: None (run them
@@ -81,7 +92,13 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
     knots, m), momentum (max ‖h_c − h_l‖ over the peak ‖h_c‖), force (max ‖λ_c − λ_l‖, N), primal (the
     three Frobenius norms), dual (ρ-weighted ‖Φ_l^k − Φ_l^{k−1}‖), both costs, each solve's time (s) and
     iterations, rho. callback(entry) after each iteration. whole_body_stop: the whole-body FDDP's
-    stopping threshold (th_stop; default its 1e-9): looser, inexact solves are cheaper from the warm start."""
+    stopping threshold (th_stop; default its 1e-9): looser, inexact solves are cheaper from the warm start.
+    defect_correction: the centroidal model of each iteration follows the whole body's discretization
+    (tracking.CentroidalLevel.set_defects with the last Φ_l; False: the plain model, whose discrete
+    dynamics no whole-body motion satisfies). constrained: after the iterations, the last whole-body subproblem (tracking Φ_c + Φ_d) again under
+    the gait builders' hard constraints (tracking.WholeBodyLevel.constrain: torque limits, exact friction
+    cones, CoP in the sole, joint limits) by SolverCSQP from its FDDP solution, at most
+    constrained_iter iterations; `final` is then that motion's mismatch, `constrained` its limits."""
     if isinstance(levels, str):
         seq, robot, dt, height = tracking.scenario(levels)
         levels = tracking.build_levels(seq, robot, dt, True, height, name=levels)
@@ -90,6 +107,10 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
     _check_int("iterations", iterations, 1)
     _check_int("centroidal_iter", centroidal_iter, 1)
     _check_int("whole_body_iter", whole_body_iter, 1)
+    _check_int("constrained_iter", constrained_iter, 1)
+    for flag, value in (("constrained", constrained), ("defect_correction", defect_correction)):
+        if not isinstance(value, (bool, np.bool_)):
+            raise ValueError(f"{flag} must be True or False, got {value!r}")
     if not isinstance(rho, Penalties):
         raise ValueError(f"rho must be a locomo.tracking.Penalties, got {type(rho).__name__}")
     rho.check()
@@ -111,6 +132,7 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
     penalties = np.array([rho.com, rho.momentum, rho.force])
     t_start = time.perf_counter()
     # iteration 0: the one-way pipeline
+    ce.set_defects(None)
     phi_c, phi_l, one_way, t0 = tracking.track(levels, rho, centroidal_iter, whole_body_iter)
     com_paths = [(phi_c.com.copy(), phi_l.com.copy())]
     phi_d = phi_c - phi_l if dual_init == "difference" else phi_c.copy()
@@ -119,6 +141,8 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
     converged = False
     for k in range(1, iterations + 1):
         weights = rho.scale * penalties
+        if defect_correction:
+            ce.set_defects(phi_l)
         ce.set_targets(phi_l - phi_d, weights)
         tc = ce.solve(centroidal_iter)
         phi_c = ce.phi()
@@ -156,8 +180,18 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
                     factors[i] = 1.0 / balance_tau
             penalties = penalties * factors
             phi_d = _rescale(phi_d, 1.0 / factors)   # scaled dual u = y / ρ
-    result = ADMMResult(levels, phi_c, phi_l, phi_d, history, one_way, mismatch(phi_c, phi_l), com_paths,
-                        time.perf_counter() - t_start, converged)
+    final = mismatch(phi_c, phi_l)
+    unconstrained = limits = None
+    if constrained:
+        unconstrained = dict(final, limits=wb.limits())   # the FDDP solution's, for comparison
+        wb.constrain()
+        t = wb.solve(constrained_iter)
+        phi_l = wb.phi(ce.contact_sets)
+        final = mismatch(phi_c, phi_l)
+        limits = dict(wb.limits(), time=t["time"], iterations=t["iterations"], converged=t["converged"],
+                      cost=t["cost"])
+    result = ADMMResult(levels, phi_c, phi_l, phi_d, history, one_way, final, com_paths,
+                        time.perf_counter() - t_start, converged, limits, unconstrained)
     result.one_way_timings = t0
     return result
 

@@ -285,6 +285,7 @@ class CentroidalLevel(_Level):
         self.x_final = np.r_[final_com, np.zeros(6)]
         self.solver = _core.SolverFDDP(self.problem)
         self.xs = self.us = None
+        self.set_defects(None)   # the whole body's discretization defects: none until ADMM sets them
 
     def _add_tracking(self, costs, nu, m2, terminal=False):
         costs.add("track_com", _core.ResidualState(self.state, np.zeros(9), nu), 0.0,
@@ -303,17 +304,57 @@ class CentroidalLevel(_Level):
                 if name.startswith(self.OWN):
                     c.set_active(name, active)
 
+    def defects(self, phi: Phi):
+        """How far Φ (a whole-body motion) is from this model's discrete dynamics, per running knot t:
+        e_t = c(t+1) − c(t) − dt ċ(t+1) (m) and δ_t = h(t+1) − h(t) − dt (Σ wrenches about the CoM + m g)
+        (kg m/s, kg m²/s) with the wrenches of Φ at this level's contact positions, the moment arms from
+        the CoM of this model's state, c(t) − E_t. Returns (e, δ, E, D), the offsets of set_defects."""
+        dt, m, T = self.dt, self.mass, self.T
+        c, h = phi.com, phi.momentum
+        e = c[1:] - c[:-1] - dt * h[1:, :3] / m
+        delta, D, E = np.zeros((T, 6)), np.zeros((T + 1, 6)), np.zeros((T + 1, 3))
+        for t in range(T):
+            cs, f = self.contact_sets[t], phi.forces[t]
+            force, torque = self.mass * np.asarray(GRAVITY, dtype=float), np.zeros(3)
+            for contact in cs.contacts:
+                o = cs.offset(contact.frame)
+                force = force + f[o:o + 3]
+                torque += np.cross(np.asarray(contact.position) - (c[t] - E[t]), f[o:o + 3])
+                if contact.dim == 6:
+                    torque += f[o + 3:o + 6]
+            delta[t] = h[t + 1] - h[t] - dt * np.r_[force, torque]
+            D[t + 1] = D[t] + delta[t]
+            E[t + 1] = E[t] + e[t] + dt * D[t + 1, :3] / m
+        return e, delta, E, D
+
+    def set_defects(self, phi: Phi):
+        """The whole body's discretization in this model: its Φ is from now on the state plus offsets
+        (E_t, D_t) that make it follow c' = c + dt ċ' + e_t, h' = h + dt (Σλ + m g) + δ_t with the defects
+        (e, δ) of `phi` (the last whole-body motion; `defects`). A whole body integrated by symplectic
+        Euler satisfies Newton–Euler (Orin, Goswami & Lee 2013) only up to these O(dt²) terms per knot
+        (A_g(q') v' vs A_g(q) v + dt (Σλ + m g), docs/admm.md): without them no centroidal plan equals
+        any whole-body motion and ADMM's consensus set is empty. With the state (c, m ċ, L) and
+        D_0 = E_0 = 0: D_{t+1} = D_t + δ_t (on m ċ and L), E_{t+1} = E_t + e_t + dt D_{t+1, lin} / m (on c).
+        `phi=None`: no offsets (the plain centroidal model)."""
+        if phi is None:
+            self.offset = Phi(np.zeros((self.T + 1, 3)), np.zeros((self.T + 1, 6)), [])
+            return
+        _, _, E, D = self.defects(phi)
+        self.offset = Phi(E, D, [])
+
     def set_targets(self, target: Phi, rho):
-        """Tracking terms on: references = target (Φ), weights ρ = (com, momentum, force)."""
+        """Tracking terms on: references = target (Φ, less the offsets of set_defects), weights ρ = (com,
+        momentum, force)."""
         rho = np.asarray(rho, dtype=float)
+        com, momentum = target.com - self.offset.com, target.momentum - self.offset.momentum
         for t, c in enumerate(self.cost_sums):
             c.set_active("track_com", True)
             c.set_weight("track_com", rho[0])
-            c["track_com"].residual.reference = np.r_[target.com[t], np.zeros(6)]
+            c["track_com"].residual.reference = np.r_[com[t], np.zeros(6)]
             c.set_active("track_momentum", True)
             c.set_weight("track_momentum", rho[1])
-            c["track_momentum"].residual.reference = np.r_[np.zeros(3), target.momentum[t][:3] / self.mass,
-                                                           target.momentum[t][3:]]
+            c["track_momentum"].residual.reference = np.r_[np.zeros(3), momentum[t][:3] / self.mass,
+                                                           momentum[t][3:]]
             if "track_force" in c:
                 c.set_active("track_force", True)
                 c.set_weight("track_force", rho[2])
@@ -335,8 +376,10 @@ class CentroidalLevel(_Level):
         return list(xs), us
 
     def phi(self) -> Phi:
+        """Φ_c: (c, m ċ, L) of the states plus the offsets of set_defects, the controls' wrenches."""
         xs = np.array(self.xs)
-        return Phi(xs[:, :3].copy(), np.c_[self.mass * xs[:, 3:6], xs[:, 6:]], [u.copy() for u in self.us])
+        return Phi(xs[:, :3] + self.offset.com, np.c_[self.mass * xs[:, 3:6], xs[:, 6:]] + self.offset.momentum,
+                   [u.copy() for u in self.us])
 
 
 # ---------------------------------------------------------------------------------------------- whole body
@@ -400,6 +443,7 @@ class WholeBodyLevel(_Level):
             first_pos = nxt if nxt is not None else feet0[f]
             placement[f] = [p if p is not None else first_pos for p in placement[f]]
         nodes, self.node_of_knot, self.touchdowns, self.touchdown_targets = [], [], [], []
+        self.node_feet = []  # per running node: ("impulse", landing feet) or ("contact", support feet)
         self.tracking = []   # per running knot t: the node's CostSum
         for t, i in enumerate(phases):
             ph = sequence[int(i)]
@@ -411,6 +455,7 @@ class WholeBodyLevel(_Level):
                     self.touchdowns.append(len(nodes))
                     self.touchdown_targets.append([(f, ph.contact(f).position) for f in landing])
                     nodes.append(self._touchdown(landing, targets))
+                    self.node_feet.append(("impulse", landing))
             swing = []
             for f in b.feet:
                 if f in support:
@@ -427,6 +472,7 @@ class WholeBodyLevel(_Level):
             self.node_of_knot.append(len(nodes))
             model, costs = self._support(support, swing)
             nodes.append(model)
+            self.node_feet.append(("contact", support))
             self.tracking.append(costs)
         self.node_of_knot.append(len(nodes))
         last = sequence[len(sequence) - 1]
@@ -436,6 +482,7 @@ class WholeBodyLevel(_Level):
         self.support = [[f for f in b.feet if f in sequence[int(i)].frames] for i in phases]
         self.phases = phases
         self.solver = locomo.SolverFDDP(self.problem)
+        self.constrained = False
         self.xs = self.us = None
         self._com = locomo.ResidualEvaluator(locomo.ResidualCoMPosition(self.state, np.zeros(3), 0))
         self._h = locomo.ResidualEvaluator(locomo.ResidualCentroidalMomentum(self.state, np.zeros(6), 0))
@@ -506,6 +553,49 @@ class WholeBodyLevel(_Level):
                     c.set_weight(f"track_force_{foot}", rho[2])
                     c[f"track_force_{foot}"].residual.reference = np.asarray(target.forces[t][o:o + self.dim],
                                                                                  dtype=float)
+
+    # SolverCSQP's settings (those of the constrained box jumps, scenarios.maneuvers): its KKT residual's
+    # last decade below 1e-5 is at its noise floor (docs/performance.md)
+    CSQP_SETTINGS = dict(termination_tolerance=1e-5, infeasibility_window=20)
+
+    def constrain(self):
+        """The gait builders' hard constraints (`gaits.GaitBuilder` with constrained=True) on every node,
+        solved from now on by SolverCSQP warm-started from the last (FDDP) solution: the torque limits
+        (control bounds), the exact friction cone ‖f_t‖ ≤ μ f_n of every support force and touchdown
+        impulse, the CoP inside the sole (6D contacts) and the joint position and velocity limits (the
+        terminal node: those alone, as `gaits.GaitBuilder.problem`). The costs stay."""
+        if self.constrained:
+            return
+        b = self.builder
+        for model, (kind, feet) in zip(self.problem.running_models, self.node_feet):
+            if kind == "contact":
+                b._constrain_support(model, feet)
+                continue
+            stack = locomo.ConstraintStack(self.state, 0)
+            for foot in feet:   # the friction cone on the impulses (no CoP: its name is not a contact's)
+                b.support_constraints(stack, foot, f"{foot}_impulse", 0)
+            model.constraints = stack
+        terminal = self.problem.terminal_model
+        stack = locomo.ConstraintStack(self.state, terminal.nu)
+        stack.add("stateLimits", locomo.ResidualState(self.state, self.state.zero(), terminal.nu),
+                  locomo.BoxSet(b.state_lb, b.state_ub))
+        terminal.constraints = stack
+        self.solver = locomo.SolverCSQP(self.problem)
+        for key, value in self.CSQP_SETTINGS.items():
+            setattr(self.solver, key, value)
+        self.constrained = True
+
+    def limits(self) -> dict:
+        """The current solution against the robot's limits and its dynamics (what `locomo solve
+        --constrained` reports: `scenarios.legged.limit_ratios`) and the solver's gaps."""
+        from locomo.scenarios.legged import limit_ratios
+
+        out = limit_ratios(self.solver, self.builder)
+        out["gaps"] = float(self.solver.gap_norm)
+        if self.constrained:
+            out.update(status=str(self.solver.status), kkt=float(self.solver.kkt),
+                       constraint_violation=float(self.solver.constraint_violation))
+        return out
 
     def warm_start(self):
         xs = [self.x0] * (self.problem.T + 1)
