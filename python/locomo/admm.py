@@ -133,6 +133,7 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
     t_start = time.perf_counter()
     # iteration 0: the one-way pipeline
     ce.set_defects(None)
+    wb.set_limit_costs(constrained)   # the iterations' FDDP solves approach the hard constraints' limits
     phi_c, phi_l, one_way, t0 = tracking.track(levels, rho, centroidal_iter, whole_body_iter)
     com_paths = [(phi_c.com.copy(), phi_l.com.copy())]
     phi_d = phi_c - phi_l if dual_init == "difference" else phi_c.copy()

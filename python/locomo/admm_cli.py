@@ -23,6 +23,8 @@ def add_arguments(p):
     p.add_argument("--whole-body-iter", type=int, default=100, help="FDDP iterations per whole-body solve")
     p.add_argument("--whole-body-stop", type=float, default=None,
                    help="whole-body FDDP stopping threshold (default 1e-9; e.g. 1e-4: cheaper, inexact)")
+    p.add_argument("--no-defect-correction", action="store_true",
+                   help="the plain centroidal model, without the whole body's discretization defects")
     p.add_argument("--constrained", action="store_true",
                    help="the final whole-body solve under torque limits, friction cones, CoP and joint limits "
                         "(SolverCSQP)")
@@ -55,6 +57,7 @@ def run(args):
     print(f"locomo admm {args.scenario}: {levels.centroidal.T} knots of {dt} s, {robot}, {args.iterations} "
           f"iterations, ρ = ({args.rho_c:g}, {args.rho_m:g}, {args.rho_f:g}) × {args.scale:g}"
           f"{', adaptive' if args.adaptive else ''}, dual init {args.dual_init}"
+          f"{', plain centroidal model' if args.no_defect_correction else ''}"
           f"{', constrained final motion' if args.constrained else ''}", flush=True)
     header = admm.summary_table([]).splitlines()[0]
     printed = [False]
@@ -67,12 +70,14 @@ def run(args):
 
     result = admm.solve(levels, args.iterations, rho, args.dual_init, args.adaptive,
                         whole_body_iter=args.whole_body_iter, callback=show, whole_body_stop=args.whole_body_stop,
-                        constrained=args.constrained, constrained_iter=args.constrained_iter)
+                        constrained=args.constrained, constrained_iter=args.constrained_iter,
+                        defect_correction=not args.no_defect_correction)
     one, fin = result.one_way, result.final
     summary = {
         "scenario": args.scenario, "robot": robot, "dt": dt, "knots": levels.centroidal.T,
         "iterations": result.iterations, "rho": [args.rho_c, args.rho_m, args.rho_f], "scale": args.scale,
         "adaptive": bool(args.adaptive), "dual_init": args.dual_init, "feasibility": not args.no_feasibility,
+        "defect_correction": not args.no_defect_correction,
         "total_time_s": result.total_time,
         "one_way": {"com_m": one["com"], "momentum_rel": one["momentum"], "force_N": one["force"]},
         "final": {"com_m": fin["com"], "momentum_rel": fin["momentum"], "force_N": fin["force"]},

@@ -148,6 +148,10 @@ class WholeBodyWeights:
     wrench_cone: float = 1e1         # quadratic barrier on the linearized wrench cone
     swing_foot: float = 1e4          # ½ w ‖foot placement − arc‖² of the swing feet
     touchdown_foot: float = 1e8      # at the impulse node, the landing feet on their placements
+    # quadratic barriers on the joint position / velocity limits and the torque limits (locomo.limits),
+    # inactive unless set_limit_costs(True) (admm.solve(constrained=True): the hard constraints' solve
+    # then starts near them)
+    limits: float = 1e3
 
 
 @dataclass(frozen=True)
@@ -523,6 +527,11 @@ class WholeBodyLevel(_Level):
         for target in swing:
             costs.add(f"{target.foot}_footTrack", b.foot_residual(target, nu), w.swing_foot)
         self._posture_costs(costs, nu)
+        residual, activation = locomo.limits.state_limits(self.state, nu)
+        costs.add("stateLimits", residual, w.limits, activation, False)
+        if not terminal:
+            residual, activation = locomo.limits.torque_limits(b.actuation)
+            costs.add("torqueLimits", residual, w.limits, activation, False)
         dam = locomo.DifferentialActionModelContactFwdDynamics(self.state, b.actuation, contacts, costs, 0.0)
         return locomo.IntegratedActionModelEuler(dam, self.dt), costs
 
@@ -553,6 +562,13 @@ class WholeBodyLevel(_Level):
                     c.set_weight(f"track_force_{foot}", rho[2])
                     c[f"track_force_{foot}"].residual.reference = np.asarray(target.forces[t][o:o + self.dim],
                                                                                  dtype=float)
+
+    def set_limit_costs(self, active: bool):
+        """The barriers on the joint and torque limits (WholeBodyWeights.limits) on or off."""
+        for costs in self.tracking:
+            for name in ("stateLimits", "torqueLimits"):
+                if name in costs:
+                    costs.set_active(name, bool(active))
 
     # SolverCSQP's settings (those of the constrained box jumps, scenarios.maneuvers): its KKT residual's
     # last decade below 1e-5 is at its noise floor (docs/performance.md)
