@@ -134,18 +134,18 @@ def test_bad_scenario_and_levels():
 
 
 def test_cli_writes_residual_history(tmp_path, capsys):
-    assert main(["admm", "talos_legs_walk_40cm", "--iterations", "2", "--whole-body-iter", "10",
+    assert main(["admm", "anymal_jump", "--iterations", "2", "--whole-body-iter", "10",
                  "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "com mm" in out and "one way:" in out
-    summary = json.loads((tmp_path / "admm_talos_legs_walk_40cm.json").read_text())
+    summary = json.loads((tmp_path / "admm_anymal_jump.json").read_text())
     assert len(summary["residual_history"]) == 2
     assert {"com", "momentum", "force", "dual"} <= set(summary["residual_history"][0])
-    data = np.load(tmp_path / "admm_talos_legs_walk_40cm.npz", allow_pickle=False)
+    data = np.load(tmp_path / "admm_anymal_jump.npz", allow_pickle=False)
     assert data["com_centroidal"].shape == data["com_whole_body"].shape
     assert len(data["admm_dual_residual"]) == 2
-    assert (tmp_path / "admm_talos_legs_walk_40cm_residuals.png").stat().st_size > 1000
-    assert (tmp_path / "admm_talos_legs_walk_40cm_com_xy.png").stat().st_size > 1000
+    assert (tmp_path / "admm_anymal_jump_residuals.png").stat().st_size > 1000
+    assert (tmp_path / "admm_anymal_jump_com_xy.png").stat().st_size > 1000
 
 
 def test_cli_constrained_writes_both_levels(tmp_path):
@@ -190,3 +190,20 @@ def test_anymal_jump_point_contacts():
     assert max(np.max(r.phi_c.com[:, 2]) - r.phi_c.com[0, 2], 0) > 0.05   # it does leave the ground
     assert r.one_way["momentum"] > 0.015
     assert r.final["com"] < 1e-4 and r.final["momentum"] < 1e-3
+
+
+def test_jump_needs_the_whole_body_discretization():
+    """A 0.3-s push-off, 0.3-s flight, 0.3-s landing jump (30 knots of 0.03 s): with the plain centroidal
+    model the mismatch stalls (its consensus set is empty: the push-off's defects reach ~19 kg m/s per
+    knot); with the whole body's defects it decreases at every iteration."""
+    seq = tracking.jump_sequence(ground=0.3, flight=0.3, landed=0.3)
+    runs = {dc: admm.solve(tracking.build_levels(seq, "talos_legs", 0.03, True, 0.05), iterations=3,
+                           whole_body_iter=40, defect_correction=dc) for dc in (True, False)}
+    fixed, plain = runs[True].residual_history, runs[False].residual_history
+    # measured (3 iterations, 40 FDDP iterations each): one way 155 mm, 34.6 %; with the defects
+    # CoM 58 → 25 → 12 mm, momentum 9.7 → 4.3 → 2.1 %; plain model 73 → 48 mm, 17.5 → 10.5 %
+    for a, b in zip(fixed, fixed[1:]):
+        assert b["com"] < 0.7 * a["com"] and b["momentum"] < 0.7 * a["momentum"]
+    assert runs[True].one_way["com"] > 0.1
+    assert fixed[-1]["com"] < 0.5 * plain[-1]["com"] and fixed[-1]["momentum"] < 0.5 * plain[-1]["momentum"]
+    assert fixed[-1]["com"] < 0.025 and fixed[-1]["momentum"] < 0.04

@@ -150,8 +150,9 @@ class WholeBodyWeights:
     touchdown_foot: float = 1e8      # at the impulse node, the landing feet on their placements
     # quadratic barriers on the joint position / velocity limits and the torque limits (locomo.limits),
     # inactive unless set_limit_costs(True) (admm.solve(constrained=True): the hard constraints' solve
-    # then starts near them)
-    limits: float = 1e3
+    # then starts near them; the jump at 1e3 still left the joint limits by up to 12 rad/s: CSQP ended
+    # 40 mm from the plan, at 1e5 13.6 mm, docs/admm.md)
+    limits: float = 1e5
 
 
 @dataclass(frozen=True)
