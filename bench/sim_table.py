@@ -46,7 +46,9 @@ def main(argv=None):
                       f"|τ|/lim {s['max_torque_ratio']:6.2f} sat {s['saturated_fraction']:.2f}  "
                       + (f"tick cpu {s['mpc_cpu_ms_median']:.1f} / {s['mpc_cpu_ms_max']:.1f} ms, wall "
                          f"{s['mpc_solve_ms_median']:.1f}, build {s['mpc_build_ms_median']:.1f}"
-                         if "mpc_solve_ms_median" in s else ""), flush=True)
+                         if "mpc_solve_ms_median" in s else "")
+                      + (f", policy |τ|/lim before saturation {s['mpc_policy_max_torque_ratio']:.2f}, plan "
+                         f"{plan.solver.status}" if constrained else ""), flush=True)
         m = cells[("mpc", False)]
         b = cells.get(("mpc", True))
         na = {"max_torque_ratio": float("nan"), "max_slip_m": float("nan"), "mpc_cpu_ms_median": float("nan"),

@@ -172,25 +172,63 @@ def test_torque_limited_plan(trot_plan):
     assert ctrl.solver_class is locomo.SolverBoxFDDP
 
 
-def test_constrained_jump_stands_under_mpc():
+@pytest.fixture(scope="module")
+def constrained_jump_plan():
+    return sim_plan.solve_scenario("anymal_jump", constrained=True)
+
+
+def test_constrained_jump_stands_under_mpc(constrained_jump_plan):
     """--constrained: the hard-constrained plan (SolverCSQP) within the torque and friction limits, and
-    MPC on the same constraints (SolverCSQP, standing nodes after the plan constrained too); the ANYmal
-    jump, whose published plan falls under MPC, then lands and stands (final base error < 3 cm), its feet
-    slipping < 1 cm (measured: 0.0 cm, 0.3 cm). The torques requested between ticks by the first node's
-    Riccati policy stay near the limits (1.01-1.25 × in different runs; the actuators clip them), where
-    MPC on the unconstrained plan asks 27000 ×."""
+    MPC on the same constraints (SolverCSQP on the window's first nodes, standing nodes after the plan
+    constrained too); the ANYmal jump, whose published plan falls under MPC, then lands and stands (final
+    base error < 3 cm), its feet slipping < 1 cm (measured: 0.1 cm, 0.3 cm). The Riccati policy between
+    ticks asks up to 1.9 × the limits before the controller saturates it at them (the actuators' clip:
+    the same torques reach the robot), where MPC on the unconstrained plan asks 27000 ×. Its ticks: a
+    median of ≤ 10 ADMM iterations (measured 4) and ≤ 40 ms CPU (measured 14–16 ms on the loaded 2-core
+    machine; FDDP's MPC on the published plan 20 ms in the same run) where the former setting (every node
+    constrained, 2 SQP iterations, QPs to 1e-3) took 30–430 ADMM iterations and 14–190 ms."""
     from locomo import sim
     from locomo.sim import mpc
 
-    plan = sim_plan.solve_scenario("anymal_jump", constrained=True)
+    plan = constrained_jump_plan
     assert plan.torque_limits and plan.solver.status == "converged", plan.solver.status_message
     assert isinstance(plan.solver, locomo.SolverCSQP) and plan.solver.constraint_violation <= 1e-6
     controller = mpc.MPC(plan, sim_model.build("anymal", plan.xs[0]), 0.1)
     assert controller.solver_class is locomo.SolverCSQP and controller.max_iter == mpc.CSQP_MAX_ITER
+    assert controller.constrained_nodes == mpc.CSQP_CONSTRAINED_NODES
     assert controller.models[-1].nc > 0   # the standing nodes after the plan
     _, report = sim.simulate(plan, "mpc")
     assert not report["fell"] and report["final_base_error_m"] < 0.03, report
-    assert report["max_torque_ratio"] < 1.5 and report["max_slip_m"] < 0.01, report
+    assert report["max_torque_ratio"] <= 1 + 1e-9 and report["max_slip_m"] < 0.01, report
+    assert report["mpc_policy_max_torque_ratio"] > 1.0   # the saturation acts
+    assert report["mpc_qp_iterations_median"] <= 10 and report["mpc_cpu_ms_median"] <= 40, report
+
+
+def test_constrained_window_nodes(constrained_jump_plan):
+    """Constrained MPC's window: the hard constraints on its first `constrained_nodes` nodes, the same
+    nodes without their stack after them (costs and torque bounds kept), after shifting it as after
+    rebuilding it; bad values raise."""
+    from locomo.sim import mpc
+
+    plan = constrained_jump_plan
+    sm = sim_model.build("anymal", plan.xs[0])
+    ctrl = mpc.MPC(plan, sm, 0.5, constrained_nodes=3)
+    for s in (0, 1, 4, 30):   # shifted by 1, 3, 26 nodes
+        problem, end = ctrl.window_problem(plan.xs[0], s)
+        ctrl.start = s   # as a tick does
+        nodes = problem.running_models
+        assert [m.nc > 0 for m in nodes[:3]] == [m.nc > 0 for m in ctrl.models[s:s + 3]], s
+        assert any(m.nc > 0 for m in ctrl.models[s + 3:end])   # the plan's nodes there are constrained …
+        # … not the window's (touchdowns keep their impulses' friction cones)
+        assert all(m.nc == 0 and m.has_control_bounds for m in nodes[3:] if not hasattr(m, "impulses")), s
+        assert problem.terminal_model.nc == 0
+        for i, m in enumerate(nodes):   # the same dynamics and costs as the plan's node
+            assert getattr(m, "differential", None) is getattr(ctrl.models[s + i], "differential", None)
+        rebuilt = mpc.MPC(plan, sm, 0.5, constrained_nodes=3)
+        problem2, _ = rebuilt.window_problem(plan.xs[0], s)
+        assert [m.nc for m in problem2.running_models] == [m.nc for m in nodes]
+    with pytest.raises(ValueError, match="constrained_nodes"):
+        mpc.MPC(plan, sm, 0.5, constrained_nodes=-1)
 
 
 def test_solo12_trot_stands_only_under_constrained_mpc():

@@ -4,9 +4,11 @@ Every `period` seconds (one node: 10 ms for the quadruped gaits) the controller 
 from the current time over `horizon` seconds (≥ 0.5 s), then standing nodes after the plan (all feet in
 contact, CoM held over the final one), warm-starts from the previous solution shifted by the nodes
 elapsed (the plan's own solution for the new nodes at the end) and runs a few FDDP iterations (a
-constrained plan: two SolverCSQP iterations on the same hard constraints). Between
+constrained plan: one SolverCSQP iteration, the plan's hard constraints on the window's first
+CSQP_CONSTRAINED_NODES nodes, the same nodes' soft costs and torque bounds after them). Between
 ticks it applies the first node's Riccati policy u₀ − K₀ (x ⊖ x₀(t)) (Crocoddyl's MPC examples; Mastalli
-et al. 2020), saturated at the effort limits by the actuators.
+et al. 2020), saturated at the effort limits (by the controller for a torque-limited or constrained
+plan, else by the actuators).
 """
 from __future__ import annotations
 
@@ -20,14 +22,21 @@ from .controllers import Controller, policy
 HORIZON_S = 0.5
 MAX_PERIOD = 0.02   # s between two solves at most
 MAX_ITER = 3   # Solo12's trot falls with 2 (and with 4), stands with 3; ANYmal's gaits: the same with 2 or 3
-CSQP_MAX_ITER = 2  # constrained plans (SolverCSQP): 2 SQP iterations per tick (1: the bound falls)
+# constrained plans (SolverCSQP), measured on every quadruped gait (docs/simulation.md): one SQP iteration
+# per tick, the hard constraints on the window's first 5 nodes (the others: the same nodes' soft costs and
+# torque bounds), QPs solved to 1e-2 (the SQP tolerances, which bound the QP's, loosened to match). Before:
+# 2 iterations, every node constrained, QPs to ≤ 1e-3: 14–74 ms CPU per tick, 30–430 ADMM iterations.
+CSQP_MAX_ITER = 1
+CSQP_CONSTRAINED_NODES = 5
+CSQP_SETTINGS = dict(eps_abs=1e-2, th_primal=0.1, termination_tolerance=0.1)
 
 
 class MPC(Controller):
     name = "mpc"
     feedback = True   # between ticks: the first node's Riccati policy (False: its u*, held)
 
-    def __init__(self, plan, sim_model, duration, horizon=HORIZON_S, max_iter=None):
+    def __init__(self, plan, sim_model, duration, horizon=HORIZON_S, max_iter=None, constrained_nodes=None,
+                 solver_settings=None):
         super().__init__(plan, sim_model)
         import locomo
 
@@ -39,6 +48,7 @@ class MPC(Controller):
         dt = float(np.max(plan.dts))
         # ticks every node, or every half node for the bipeds' 30 ms nodes (at most MAX_PERIOD)
         self.period = dt / math.ceil(dt / MAX_PERIOD - 1e-9)
+        max_iter_arg = max_iter
         max_iter = (CSQP_MAX_ITER if plan.constrained else MAX_ITER) if max_iter is None else max_iter
         if not (isinstance(max_iter, int) and 1 <= max_iter <= 100):
             raise ValueError(f"max_iter must be an integer in [1, 100], got {max_iter!r}")
@@ -72,6 +82,27 @@ class MPC(Controller):
             dts.append(dt)
         xs.append(x_end)
         self.models, self.ref_xs, self.ref_us = models, xs, us
+        # constrained plans: the hard constraints on the window's first `constrained_nodes` nodes only;
+        # the others are the same nodes without their stack (soft costs, torque bounds kept)
+        if not plan.constrained:
+            self.constrained_nodes = self.H
+        else:
+            self.constrained_nodes = min(CSQP_CONSTRAINED_NODES if constrained_nodes is None else constrained_nodes, self.H)
+        if not 0 <= self.constrained_nodes <= self.H:
+            raise ValueError(f"constrained_nodes must be in [0, {self.H}], got {constrained_nodes!r}")
+        if self.constrained_nodes == 0:   # no hard constraint left: Box-FDDP on the torque bounds
+            self.solver_class = locomo.SolverBoxFDDP
+            max_iter = MAX_ITER if max_iter_arg is None else max_iter_arg
+            self.max_iter = max_iter
+        twins = {}
+        self.soft_models = [twins.setdefault(id(m), self._soft(m)) for m in models] \
+            if self.constrained_nodes < self.H else models
+        csqp = self.solver_class is locomo.SolverCSQP
+        self.solver_settings = dict(CSQP_SETTINGS if csqp and solver_settings is None else solver_settings or {})
+        # the policy between ticks saturated at the torque bounds the plan and the windows respect (the
+        # actuators would clip it there anyway); policy_max_torque_ratio: the largest unsaturated request
+        self.u_lb, self.u_ub = (locomo.limits.torque_bounds(builder.actuation) if plan.torque_limits else (None, None))
+        self.policy_max_torque_ratio = 0.0
         self.times = np.concatenate([[0.0], np.cumsum(dts)])
         self.impulse = [hasattr(m, "impulses") for m in models]
         self.start = None       # first node of the current window
@@ -87,13 +118,34 @@ class MPC(Controller):
         self.tick_cpu_ms = []   # the tick's CPU time (this thread): its cost on one core, without the
                                 # time other processes took the core away
         self.iterations = []
+        self.qp_iterations = []
         self.statuses = {}
+
+    @staticmethod
+    def _soft(m):
+        """Node m without its hard constraints (its costs and control bounds kept); impulse nodes as they are."""
+        if m.constraints is None or not hasattr(m, "differential"):
+            return m
+        twin = type(m)(m.differential, float(m.dt))
+        if m.has_control_bounds:
+            twin.set_control_bounds(m.u_lb, m.u_ub)
+        return twin
+
+    def model(self, i, s):
+        """Node i of the window starting at node s: constrained within its first `constrained_nodes`."""
+        return self.models[i] if i - s < self.constrained_nodes else self.soft_models[i]
 
     def partial_node(self, k, t):
         """Node k from t to its end: its differential model integrated over the time left, so that a
-        tick inside a node (the bipeds' 30 ms nodes, ticks every 15 ms) starts the horizon at t."""
+        tick inside a node (the bipeds' 30 ms nodes, ticks every 15 ms) starts the horizon at t; with the
+        node's hard constraints and control bounds."""
         m = self.models[k]
-        return type(m)(m.differential, float(self.times[k + 1] - t))
+        p = type(m)(m.differential, float(self.times[k + 1] - t))
+        if m.constraints is not None and self.constrained_nodes > 0:
+            p.constraints = m.constraints
+        if m.has_control_bounds:
+            p.set_control_bounds(m.u_lb, m.u_ub)
+        return p
 
     def window_problem(self, x, s, t=None):
         """The problem over nodes [s, s + H) starting at the measured x (node s from time t on when t
@@ -108,20 +160,25 @@ class MPC(Controller):
             term += 1
         first = self.partial_node(s, t) if t is not None else None
         problem = self.problem
+        N = self.constrained_nodes
         if self.reuse_problem and problem is not None and 0 <= s - self.start <= self.H:
             for i in range(self.start + self.H, end):
-                problem.circular_append(self.models[i])
+                problem.circular_append(self.model(i, s))
+            for j in range(max(N - (s - self.start), 0), N) if N < self.H else ():
+                problem.update_model(j, self.models[s + j])   # now within the constrained nodes
             if first is not None:
                 problem.update_model(0, first)
             if term != self.term:
-                problem.update_terminal_model(self.models[term])
+                problem.update_terminal_model(self.soft_models[term] if N < self.H else self.models[term])
             problem.x0 = np.asarray(x)
         else:
-            models = self.models[s:end]
+            models = [self.model(i, s) for i in range(s, end)]
             if first is not None:
                 models[0] = first
-            problem = self.locomo.ShootingProblem(np.asarray(x), models, self.models[term])
+            problem = self.locomo.ShootingProblem(np.asarray(x), models,
+                                                  self.soft_models[term] if N < self.H else self.models[term])
             self.solver = None   # a solver belongs to one problem
+
         self.problem, self.term = problem, term
         return problem, end
 
@@ -155,12 +212,15 @@ class MPC(Controller):
             init_us += [np.asarray(u) for u in self.ref_us[s + len(init_us):end]]
         init_xs[0] = np.asarray(x)
         solver = self.solver if (self.reuse_solver and self.solver is not None) else self.solver_class(problem)
+        for k, v in self.solver_settings.items():
+            setattr(solver, k, v)
         solver.solve(init_xs, init_us, self.max_iter)
         if not all(np.all(np.isfinite(u)) for u in solver.us):
             raise FloatingPointError(f"MPC solve at t={t:.3f} s gave non-finite controls ({solver.status})")
         self.statuses[solver.status] = self.statuses.get(solver.status, 0) + 1
         self.solver, self.start = solver, s
         self.iterations.append(solver.iter)
+        self.qp_iterations.append(getattr(solver, "qp_iterations_total", 0))   # ADMM iterations (SolverCSQP)
         self.tick_ms.append(1e3 * (time.perf_counter() - t0))
         self.tick_cpu_ms.append(1e3 * (time.thread_time() - c0))
 
@@ -181,4 +241,8 @@ class MPC(Controller):
         alpha = min(max((t - t_start) / dt, 0.0), 1.0) if dt > 0 else 0.0
         state = self.plan.state
         x_ref = state.integrate(solver.xs[j], alpha * state.diff(solver.xs[j], solver.xs[j + 1]))
-        return policy(solver, j, x, x_ref=x_ref, u_ref=solver.us[j])
+        u = policy(solver, j, x, x_ref=x_ref, u_ref=solver.us[j])
+        if self.u_ub is not None:
+            self.policy_max_torque_ratio = max(self.policy_max_torque_ratio, float(np.max(np.abs(u) / self.u_ub)))
+            u = np.clip(u, self.u_lb, self.u_ub)
+        return u

@@ -172,7 +172,10 @@ def simulate(plan, controller="mpc", duration=None, sim_model=None, record_every
                        mpc_cpu_ms_max=float(np.max(ctrl.tick_cpu_ms)),
                        mpc_build_ms_median=float(np.median(ctrl.build_ms)), mpc_ticks=len(ticks), mpc_period_s=ctrl.period, mpc_horizon_nodes=ctrl.H,
                        mpc_max_iter=ctrl.max_iter, mpc_statuses=dict(ctrl.statuses),
-                       mpc_iterations_mean=float(np.mean(ctrl.iterations)))
+                       mpc_constrained_nodes=getattr(ctrl, "constrained_nodes", None),
+                       mpc_policy_max_torque_ratio=getattr(ctrl, "policy_max_torque_ratio", None),
+                       mpc_iterations_mean=float(np.mean(ctrl.iterations)),
+                       mpc_qp_iterations_median=float(np.median(getattr(ctrl, "qp_iterations", None) or [0])))
     arrays = {"t": np.array(rec_t), "xs": np.array(rec_x), "xs_plan": np.array(rec_ref),
               "us": np.array(rec_u) if rec_u else np.zeros((0, sim_model.nu))}
     if hasattr(ctrl, "tick_ms"):
