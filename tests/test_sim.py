@@ -231,6 +231,27 @@ def test_constrained_window_nodes(constrained_jump_plan):
         mpc.MPC(plan, sm, 0.5, constrained_nodes=-1)
 
 
+def test_constrained_biped_jump_is_shorter():
+    """talos_legs_jump's constrained variant (gaits.BipedGait.jumping): half the flight (8 nodes of 30 ms
+    instead of 16; its apex and length scaled with it), as many landed nodes as push-off ones, every node
+    constrained; the published jump's phases unchanged (its costs: tests/test_gaits.py's parity)."""
+    from locomo import scenarios
+
+    def phases(problem):
+        kinds = []
+        for m in problem.running_models:
+            kinds.append("impulse" if hasattr(m, "impulses") else
+                         "flight" if not m.differential.contacts.active_names else "ground")
+        return kinds
+
+    published = scenarios.build("talos_legs_jump").problem
+    constrained = scenarios.build("talos_legs_jump", constrained=True).problem
+    for problem, flight, landed in ((published, 16, 5 - 1), (constrained, 8, 10 - 1)):
+        kinds = phases(problem)   # the last landed node is the terminal one
+        assert kinds == ["ground"] * 10 + ["flight"] * flight + ["impulse"] + ["ground"] * landed, kinds
+    assert all(m.nc > 0 for m in constrained.running_models) and published.running_models[0].nc == 0
+
+
 def test_solo12_trot_stands_only_under_constrained_mpc():
     """Solo12's trot slips and falls under FDDP's MPC (soft friction cones, measured: fell at 0.32 s, 17 cm
     of slip) and stands under MPC on the hard friction cones (0.1 cm, 0.5 cm of slip)."""

@@ -347,8 +347,22 @@ class BipedGait(GaitBuilder):
         return nodes
 
     def jumping(self, x0, jump_height=0.1, jump_length=(0.0, 0.3, 0.0), dt=0.03, ground_knots=10, flying_knots=8):
-        return super().jumping(x0, jump_height, jump_length, dt, ground_knots, flying_knots,
-                               landed_knots=int(ground_knots / 2))
+        """The published jump (Crocoddyl's): flying_knots nodes rising to the apex, flying_knots falling,
+        landed_knots = ground_knots / 2. Its 0.48 s flight needs a 2.35 m/s takeoff and its plan asks
+        2.1× Talos' torques. The constrained variant flies half as long (flying_knots / 2 nodes up, as many
+        down: 0.24 s), the apex at most the ballistic g t²/8 of that flight (7 cm), the jump's length
+        scaled with the flight (0.15 m: the same lateral takeoff speed), and settles as long as it pushed
+        off (ground_knots); with the same length and the half flight SolverCSQP stops "infeasible" at the
+        push-off's friction cones."""
+        if not self.constrained:
+            return super().jumping(x0, jump_height, jump_length, dt, ground_knots, flying_knots,
+                                   landed_knots=int(ground_knots / 2))
+        check_positive(dt=dt, flying_knots=flying_knots)
+        half = max(int(flying_knots) // 2, 1)
+        flight = 2 * half * dt
+        jump_height = min(jump_height, 9.81 * flight ** 2 / 8)
+        jump_length = np.asarray(jump_length, dtype=float) * (half / flying_knots)
+        return super().jumping(x0, jump_height, jump_length, dt, ground_knots, half, landed_knots=ground_knots)
 
 
 def check_positive(**values):

@@ -14,7 +14,7 @@ def add_arguments(p):
                    help="plan (and MPC) with the effort limits as control bounds (Box-FDDP)")
     p.add_argument("--constrained", action="store_true",
                    help="plan with hard torque limits, friction cones, CoP and joint limits (SolverCSQP); "
-                        "MPC with the torque limits")
+                        "MPC by SolverCSQP with them on each window's first 5 nodes")
     p.add_argument("--out", default="results", help="output folder (default: results)")
     p.add_argument("--no-plots", action="store_true", help="no PNG plots")
     p.add_argument("--gif", action="store_true", help="also render a GIF (needs off-screen OpenGL: EGL)")
