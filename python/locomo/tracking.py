@@ -19,6 +19,10 @@ Both levels are built from one `ContactSequence` on one time grid `sequence.knot
 Φ_l of the whole body is read at the input state of the running node of each centroidal knot (after a
 touchdown's impulse) and at the terminal state; its forces are those of that running node.
 
+`CentroidalLevel.set_defects(Φ_l)` gives the centroidal model the whole body's discretization (its
+O(dt²) departures from Newton–Euler per knot, as offsets of the plan's Φ); `WholeBodyLevel.constrain()`
+the gait builders' hard constraints (SolverCSQP), `set_limit_costs` barriers on the same limits.
+
 `track(sequence, ...)` is the one-way pipeline: a centroidal plan, then the whole body tracking it.
 """
 from __future__ import annotations
