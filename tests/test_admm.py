@@ -18,8 +18,8 @@ def short_walk(with_feasibility=True):
 
 @pytest.fixture(scope="module")
 def result():
-    """5 iterations, then the constrained final motion (result.unconstrained: the 5th iteration's)."""
-    return admm.solve(short_walk(), iterations=5, whole_body_iter=50, constrained=True)
+    """5 iterations, then 2 with the constrained whole body (result.unconstrained: the 5th iteration's)."""
+    return admm.solve(short_walk(), iterations=5, whole_body_iter=50, constrained=True, constrained_iterations=2)
 
 
 def test_levels_share_the_grid():
@@ -32,8 +32,8 @@ def test_levels_share_the_grid():
 
 
 def test_residual_history(result):
-    h = result.residual_history
-    assert len(h) == 5
+    assert [e["constrained"] for e in result.residual_history] == [False] * 5 + [True] * 2
+    h = result.residual_history[:5]
     for key in ("com", "momentum", "force", "dual", "centroidal_cost", "whole_body_cost", "centroidal_time",
                 "whole_body_time", "centroidal_iterations", "whole_body_iterations"):
         assert all(np.isfinite(e[key]) for e in h), key
@@ -79,8 +79,8 @@ def test_defects_make_a_whole_body_motion_a_centroidal_one(result):
 
 
 def test_constrained_final_motion(result):
-    """The last whole-body subproblem under the gait builders' hard constraints (SolverCSQP from the FDDP
-    solution): dynamics, torque limits, exact friction cones, CoP in the soles; still on the plan."""
+    """Two last iterations with the whole body under the gait builders' hard constraints (SolverCSQP from
+    the FDDP solution): dynamics, torque limits, exact friction cones, CoP in the soles; on the plan."""
     c = result.constrained
     assert c["status"] == "converged"
     assert c["gaps"] <= 1e-8
@@ -90,13 +90,15 @@ def test_constrained_final_motion(result):
     # the FDDP solution leaves the friction cones (measured ratio 3.7, 0.53 N); the constrained one is on them
     assert result.unconstrained["limits"]["max_friction_ratio"] > 1.0
     assert c["max_friction_ratio"] <= 1 + 1e-6
-    # measured: CoM 0.55 mm, momentum 0.91 % from the plan (0.11 mm, 0.67 % before)
-    assert result.final["com"] < 2e-3 and result.final["momentum"] < 0.02
+    # measured: CoM 0.53 → 0.11 mm, momentum 0.89 → 0.33 % from the plan (FDDP's 0.11 mm, 0.67 %), CSQP
+    # 20 and 39 iterations, gaps 8e-13, friction excess 3e-8 N
+    assert result.final["com"] < 1e-3 and result.final["momentum"] < 0.01
     assert result.levels.whole_body.problem.terminal_model.constraints is not None
 
 
 def test_mismatch_of_the_result_is_the_last_entry(result):
-    assert result.unconstrained["com"] == pytest.approx(result.residual_history[-1]["com"])
+    assert result.final["com"] == pytest.approx(result.residual_history[-1]["com"])
+    assert result.unconstrained["com"] == pytest.approx(result.residual_history[4]["com"])
     xs_c, us_c = result.centroidal
     xs_l, _ = result.whole_body
     assert len(xs_c) == 26 and len(us_c) == 25 and len(xs_l) == 27
@@ -116,6 +118,7 @@ def test_mismatch_of_the_result_is_the_last_entry(result):
     (dict(constrained="yes"), "constrained must be True or False"),
     (dict(defect_correction=1), "defect_correction must be True or False"),
     (dict(constrained_iter=0), "constrained_iter must be an integer"),
+    (dict(constrained_iterations=0), "constrained_iterations must be an integer"),
 ])
 def test_bad_arguments(kwargs, message):
     with pytest.raises(ValueError, match=message):

@@ -49,9 +49,9 @@ class ADMMResult:
     com_paths: list = field(default_factory=list)   # per iteration (0 = one way): (Φ_c com, Φ_l com)
     total_time: float = 0.0
     converged: bool = False
-    # constrained=True: the final whole-body solve under the hard constraints (SolverCSQP): its status,
-    # iterations, time, gaps and limit ratios (tracking.WholeBodyLevel.limits); `unconstrained` the
-    # mismatch and limits (key `limits`) before it (the last ADMM iteration's FDDP solution)
+    # constrained=True: the final motion, after the iterations with the hard constraints (SolverCSQP): its
+    # status, gaps and limit ratios (tracking.WholeBodyLevel.limits), the CSQP solves' total time and
+    # iterations; `unconstrained` the mismatch and limits (key `limits`) of the last FDDP solution
     constrained: dict = None
     unconstrained: dict = None
 
@@ -83,7 +83,7 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
           adaptive: bool = False, tolerance=None, centroidal_iter: int = 100, whole_body_iter: int = 100,
           callback=None, balance_mu: float = 10.0, balance_tau: float = 2.0,
           whole_body_stop=None, constrained: bool = False, constrained_iter: int = 200,
-          defect_correction: bool = True) -> ADMMResult:
+          constrained_iterations: int = 3, defect_correction: bool = True) -> ADMMResult:
     """Runs ADMM on `levels` (tracking.build_levels, or a scenario name of tracking.SCENARIOS).
 
     iterations: the ADMM iterations after the one-way initialization (≥ 1). tolerance: None (run them
@@ -95,10 +95,13 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
     stopping threshold (th_stop; default its 1e-9): looser, inexact solves are cheaper from the warm start.
     defect_correction: the centroidal model of each iteration follows the whole body's discretization
     (tracking.CentroidalLevel.set_defects with the last Φ_l; False: the plain model, whose discrete
-    dynamics no whole-body motion satisfies). constrained: after the iterations, the last whole-body subproblem (tracking Φ_c + Φ_d) again under
-    the gait builders' hard constraints (tracking.WholeBodyLevel.constrain: torque limits, exact friction
-    cones, CoP in the sole, joint limits) by SolverCSQP from its FDDP solution, at most
-    constrained_iter iterations; `final` is then that motion's mismatch, `constrained` its limits."""
+    dynamics no whole-body motion satisfies).
+    constrained: the whole body's barriers on its limits on (tracking.WholeBodyLevel.set_limit_costs), and
+    after the iterations `constrained_iterations` more whose whole-body subproblem has the gait builders'
+    hard constraints (tracking.WholeBodyLevel.constrain: torque limits, exact friction cones, CoP in the
+    sole, joint limits), solved by SolverCSQP (at most constrained_iter iterations each) from the last
+    solution; `final` is then the final motion's mismatch, `constrained` its limits, `unconstrained`
+    the FDDP solution's before them. A tolerance ends the unconstrained iterations only."""
     if isinstance(levels, str):
         seq, robot, dt, height = tracking.scenario(levels)
         levels = tracking.build_levels(seq, robot, dt, True, height, name=levels)
@@ -108,6 +111,7 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
     _check_int("centroidal_iter", centroidal_iter, 1)
     _check_int("whole_body_iter", whole_body_iter, 1)
     _check_int("constrained_iter", constrained_iter, 1)
+    _check_int("constrained_iterations", constrained_iterations, 1)
     for flag, value in (("constrained", constrained), ("defect_correction", defect_correction)):
         if not isinstance(value, (bool, np.bool_)):
             raise ValueError(f"{flag} must be True or False, got {value!r}")
@@ -140,7 +144,13 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
     ce.set_own_costs(False)
     history = []
     converged = False
-    for k in range(1, iterations + 1):
+    unconstrained, constrained_solves = None, []
+    k, constrained_from = 0, iterations + 1   # the first iteration whose whole body has the hard constraints
+    while k < constrained_from - 1 + (constrained_iterations if constrained else 0):
+        k += 1
+        if constrained and k == constrained_from:
+            unconstrained = dict(mismatch(phi_c, phi_l), limits=wb.limits())   # the FDDP solution's
+            wb.constrain()
         weights = rho.scale * penalties
         if defect_correction:
             ce.set_defects(phi_l)
@@ -148,7 +158,9 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
         tc = ce.solve(centroidal_iter)
         phi_c = ce.phi()
         wb.set_targets(phi_c + phi_d, weights, ce.contact_sets)
-        tw = wb.solve(whole_body_iter)
+        tw = wb.solve(constrained_iter if wb.constrained else whole_body_iter)
+        if wb.constrained:
+            constrained_solves.append(tw)
         phi_l_new = wb.phi(ce.contact_sets)
         r = phi_c - phi_l_new
         phi_d = phi_d + r
@@ -163,16 +175,19 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
                  "centroidal_cost": tc["cost"], "whole_body_cost": tw["cost"],
                  "centroidal_time": tc["time"], "centroidal_iterations": tc["iterations"],
                  "whole_body_time": tw["time"], "whole_body_iterations": tw["iterations"],
-                 "rho": penalties.tolist()}
+                 "rho": penalties.tolist(), "constrained": bool(wb.constrained)}
         history.append(entry)
         com_paths.append((phi_c.com.copy(), phi_l.com.copy()))
         if callback is not None:
             callback(entry)
-        if tolerance is not None and m["com"] <= tolerance[0] and m["momentum"] <= tolerance[1] \
-                and entry["dual"] <= tolerance[2]:
+        if tolerance is not None and not wb.constrained and m["com"] <= tolerance[0] \
+                and m["momentum"] <= tolerance[1] and entry["dual"] <= tolerance[2]:
             converged = True
-            break
-        if adaptive:
+            if not constrained:
+                break
+            constrained_from = k + 1
+            continue
+        if adaptive and not wb.constrained:
             factors = np.ones(3)
             for i in range(3):
                 if primal[i] > balance_mu * dual_parts[i]:
@@ -182,15 +197,12 @@ def solve(levels, iterations: int = 10, rho: Penalties = Penalties(), dual_init:
             penalties = penalties * factors
             phi_d = _rescale(phi_d, 1.0 / factors)   # scaled dual u = y / ρ
     final = mismatch(phi_c, phi_l)
-    unconstrained = limits = None
+    limits = None
     if constrained:
-        unconstrained = dict(final, limits=wb.limits())   # the FDDP solution's, for comparison
-        wb.constrain()
-        t = wb.solve(constrained_iter)
-        phi_l = wb.phi(ce.contact_sets)
-        final = mismatch(phi_c, phi_l)
-        limits = dict(wb.limits(), time=t["time"], iterations=t["iterations"], converged=t["converged"],
-                      cost=t["cost"])
+        last = constrained_solves[-1]
+        limits = dict(wb.limits(), time=sum(t["time"] for t in constrained_solves),
+                      iterations=[t["iterations"] for t in constrained_solves], converged=last["converged"],
+                      cost=last["cost"])
     result = ADMMResult(levels, phi_c, phi_l, phi_d, history, one_way, final, com_paths,
                         time.perf_counter() - t_start, converged, limits, unconstrained)
     result.one_way_timings = t0
@@ -202,7 +214,8 @@ def summary_table(history) -> str:
     lines = [f"{'iter':>4} {'com mm':>8} {'mom %':>7} {'force N':>8} {'dual':>9} {'cost c':>10} {'cost wb':>10} "
              f"{'t_c s':>6} {'it_c':>4} {'t_wb s':>6} {'it_wb':>5}"]
     for e in history:
-        lines.append(f"{e['iteration']:>4} {1e3 * e['com']:>8.2f} {1e2 * e['momentum']:>7.2f} {e['force']:>8.1f} "
+        it = f"{e['iteration']}{'c' if e.get('constrained') else ''}"   # c: the whole body under hard constraints
+        lines.append(f"{it:>4} {1e3 * e['com']:>8.2f} {1e2 * e['momentum']:>7.2f} {e['force']:>8.1f} "
                      f"{e['dual']:>9.3g} {e['centroidal_cost']:>10.4g} {e['whole_body_cost']:>10.4g} "
                      f"{e['centroidal_time']:>6.2f} {e['centroidal_iterations']:>4} {e['whole_body_time']:>6.2f} "
                      f"{e['whole_body_iterations']:>5}")

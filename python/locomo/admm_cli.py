@@ -29,7 +29,9 @@ def add_arguments(p):
                    help="the final whole-body solve under torque limits, friction cones, CoP and joint limits "
                         "(SolverCSQP)")
     p.add_argument("--constrained-iter", type=int, default=200,
-                   help="SolverCSQP iterations of the constrained solve (default 200)")
+                   help="SolverCSQP iterations per constrained whole-body solve (default 200)")
+    p.add_argument("--constrained-iterations", type=int, default=3,
+                   help="ADMM iterations with the constrained whole body after the others (default 3)")
     p.add_argument("--no-plots", action="store_true", help="no PNG figures")
     p.add_argument("--out", default="results", help="output folder (default: results)")
 
@@ -49,6 +51,8 @@ def run(args):
             raise CliError(f"{flag} must be > 0 and finite, got {v}")
     if not 1 <= args.constrained_iter <= 100000:
         raise CliError(f"--constrained-iter must be in [1, 100000], got {args.constrained_iter}")
+    if not 1 <= args.constrained_iterations <= MAX_ITERATIONS:
+        raise CliError(f"--constrained-iterations must be in [1, {MAX_ITERATIONS}], got {args.constrained_iterations}")
     if args.whole_body_stop is not None and not (np.isfinite(args.whole_body_stop) and args.whole_body_stop > 0):
         raise CliError(f"--whole-body-stop must be > 0 and finite, got {args.whole_body_stop}")
     rho = tracking.Penalties(args.rho_c, args.rho_m, args.rho_f, args.scale)
@@ -71,6 +75,7 @@ def run(args):
     result = admm.solve(levels, args.iterations, rho, args.dual_init, args.adaptive,
                         whole_body_iter=args.whole_body_iter, callback=show, whole_body_stop=args.whole_body_stop,
                         constrained=args.constrained, constrained_iter=args.constrained_iter,
+                        constrained_iterations=args.constrained_iterations,
                         defect_correction=not args.no_defect_correction)
     one, fin = result.one_way, result.final
     summary = {
