@@ -5,8 +5,9 @@
 2. 10 ADMM iterations with fixed ρ: the mismatches at every knot, the total time and each subproblem's
    share and iterations, first vs later iterations (warm starts); the same without the whole body's
    discretization defects in the centroidal model (`defect_correction=False`, the plain model);
-3. the constrained final motion (SolverCSQP after the 10 iterations): its status, time, gaps, limit
-   ratios and mismatch, against the FDDP solution's;
+3. the constrained final motion (the limit barriers in the 10 iterations, then 3 iterations with the
+   whole body under the hard constraints, SolverCSQP): its status, time, gaps, limit ratios and
+   mismatch, against the last FDDP solution's;
 4. iterations to tolerance (CoM ≤ 5 mm, momentum ≤ 2 % of its peak) for fixed ρ, the dual
    initialization Φ_d¹ ← Φ_c¹ and adaptive ρ (residual balancing), at most --max-iterations.
 
