@@ -421,6 +421,8 @@ void bind_core(nb::module_& m) {
       .def_prop_ro("T", &ShootingProblem::T)
       .def_prop_rw("x0", &ShootingProblem::x0, &ShootingProblem::set_x0)
       .def_prop_rw("nthreads", &ShootingProblem::nthreads, &ShootingProblem::set_nthreads)
+      .def_prop_ro("workspace_count", &ShootingProblem::workspace_count,
+                   "Workspaces the nodes compute in: one per thread (robots), 0 when the state needs none")
       .def_prop_ro("running_models", &ShootingProblem::running_models)
       .def_prop_ro("terminal_model", &ShootingProblem::terminal_model)
       .def_prop_ro("running_datas", &ShootingProblem::running_datas)

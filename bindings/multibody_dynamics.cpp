@@ -165,11 +165,11 @@ void bind_multibody_dynamics(nb::module_& m) {
   // ------------------------------------------------------------ free forward dynamics
   nb::class_<DifferentialActionDataFreeFwdDynamics, DifferentialActionData>(m, "DifferentialActionDataFreeFwdDynamics")
       .def_ro("tau", &DifferentialActionDataFreeFwdDynamics::tau)
-      .def_prop_ro("com", [](const DifferentialActionDataFreeFwdDynamics& d) { return VectorXd(d.pinocchio.com[0]); })
-      .def_prop_ro("vcom", [](const DifferentialActionDataFreeFwdDynamics& d) { return VectorXd(d.pinocchio.vcom[0]); })
-      .def_prop_ro("acom", [](const DifferentialActionDataFreeFwdDynamics& d) { return VectorXd(d.pinocchio.acom[0]); },
+      .def_prop_ro("com", [](const DifferentialActionDataFreeFwdDynamics& d) { return VectorXd(d.com); })
+      .def_prop_ro("vcom", [](const DifferentialActionDataFreeFwdDynamics& d) { return VectorXd(d.vcom); })
+      .def_prop_ro("acom", [](const DifferentialActionDataFreeFwdDynamics& d) { return VectorXd(d.acom); },
                    "CoM acceleration (from the joint accelerations left for the residuals)")
-      .def_prop_ro("Minv", [](const DifferentialActionDataFreeFwdDynamics& d) { return MatrixXd(d.pinocchio.Minv); },
+      .def_prop_ro("Minv", [](const DifferentialActionDataFreeFwdDynamics& d) { return d.Minv; },
                    "M⁻¹ (after calcDiff)")
       .def_prop_ro("contact_forces", [](const DifferentialActionDataFreeFwdDynamics&) {
         return std::vector<ContactForceData>();

@@ -41,7 +41,10 @@ DataCollector* IntegratedActionModelEuler::constraint_shared(ActionData& data) c
 void IntegratedActionModelEuler::calc(ActionData& data, const VecRef& x, const VecRef& u) const {
   auto& d = static_cast<IntegratedActionDataEuler&>(data);
   const int nv = state_->nv();
-  differential_->calc(*d.differential, x, u);
+  {
+    const WorkspaceBinding ws(d.differential->workspace, d.workspace.get(*state_));
+    differential_->calc(*d.differential, x, u);
+  }
   const auto& a = d.differential->xout;
   // dx = [v dt + a dt²; a dt]
   d.dx.head(nv) = (x.tail(nv) + a * dt_) * dt_;
@@ -53,7 +56,10 @@ void IntegratedActionModelEuler::calc(ActionData& data, const VecRef& x, const V
 void IntegratedActionModelEuler::calcDiff(ActionData& data, const VecRef& x, const VecRef& u) const {
   auto& d = static_cast<IntegratedActionDataEuler&>(data);
   const int nv = state_->nv();
-  differential_->calcDiff(*d.differential, x, u);
+  {
+    const WorkspaceBinding ws(d.differential->workspace, d.workspace.get(*state_));
+    differential_->calcDiff(*d.differential, x, u);
+  }
   const auto& dd = *d.differential;
   if (state_->split_tangent()) {
     state_->JintegrateQ(x, d.dx, d.Jx_q, Argument::first);
@@ -94,12 +100,14 @@ void IntegratedActionModelEuler::calcDiff(ActionData& data, const VecRef& x, con
 
 void IntegratedActionModelEuler::calc(ActionData& data, const VecRef& x) const {
   auto& d = static_cast<IntegratedActionDataEuler&>(data);
+  const WorkspaceBinding ws(d.differential->workspace, d.workspace.get(*state_));
   differential_->calc(*d.differential, x);
   d.xnext = x;
   d.cost = d.differential->cost;
 }
 void IntegratedActionModelEuler::calcDiff(ActionData& data, const VecRef& x) const {
   auto& d = static_cast<IntegratedActionDataEuler&>(data);
+  const WorkspaceBinding ws(d.differential->workspace, d.workspace.get(*state_));
   differential_->calcDiff(*d.differential, x);
   d.Fx.setIdentity();
   d.Lx = d.differential->Lx;
@@ -145,6 +153,7 @@ void IntegratedActionModelRK4::restoreConstraintWorkspace(ActionData& data, cons
                                                           bool diff) const {
   // the constraints hold at the node's (x, u) = stage 1; calc and calcDiff end on stage 4
   auto& d = static_cast<IntegratedActionDataRK4&>(data);
+  const WorkspaceBinding ws(d.stage[0]->workspace, d.workspace.get(*state_));
   differential_->calc(*d.stage[0], x, u);
   if (diff) differential_->calcDiff(*d.stage[0], x, u);
 }
@@ -161,7 +170,10 @@ void IntegratedActionModelRK4::calc(ActionData& data, const VecRef& x, const Vec
       d.hk = d.k[i - 1] * (rk4_point[i] * dt_);
       state_->integrate(x, d.hk, d.y[i]);
     }
-    differential_->calc(*d.stage[i], d.y[i], u);
+    {
+      const WorkspaceBinding ws(d.stage[i]->workspace, d.workspace.get(*state_));
+      differential_->calc(*d.stage[i], d.y[i], u);
+    }
     d.k[i].head(nv) = d.y[i].tail(nv);
     d.k[i].tail(nv) = d.stage[i]->xout;
     d.dx += (rk4_weight[i] * dt_ / 6.) * d.k[i];
@@ -197,7 +209,10 @@ void IntegratedActionModelRK4::calcDiff(ActionData& data, const VecRef& x, const
       d.dy_du[i].noalias() = h * d.Jdx * d.dk_du[i - 1];
     }
     DifferentialActionData& s = *d.stage[i];
-    differential_->calcDiff(s, d.y[i], u);
+    {
+      const WorkspaceBinding ws(s.workspace, d.workspace.get(*state_));
+      differential_->calcDiff(s, d.y[i], u);
+    }
     // kᵢ = [vᵢ; aᵢ]: dkᵢ = [[0 I] dyᵢ; Fx dyᵢ + Fu du]
     d.dk_dx[i].topRows(nv) = d.dy_dx[i].bottomRows(nv);
     d.dk_dx[i].bottomRows(nv).noalias() = s.Fx * d.dy_dx[i];
@@ -231,12 +246,14 @@ void IntegratedActionModelRK4::calcDiff(ActionData& data, const VecRef& x, const
 
 void IntegratedActionModelRK4::calc(ActionData& data, const VecRef& x) const {
   auto& d = static_cast<IntegratedActionDataRK4&>(data);
+  const WorkspaceBinding ws(d.stage[0]->workspace, d.workspace.get(*state_));
   differential_->calc(*d.stage[0], x);
   d.xnext = x;
   d.cost = d.stage[0]->cost;
 }
 void IntegratedActionModelRK4::calcDiff(ActionData& data, const VecRef& x) const {
   auto& d = static_cast<IntegratedActionDataRK4&>(data);
+  const WorkspaceBinding ws(d.stage[0]->workspace, d.workspace.get(*state_));
   differential_->calcDiff(*d.stage[0], x);
   d.Fx.setIdentity();
   d.Lx = d.stage[0]->Lx;

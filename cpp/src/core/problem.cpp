@@ -1,4 +1,6 @@
-// ShootingProblem: nodes, their data, parallel calc / calcDiff, rollouts.
+// ShootingProblem: nodes, their data, their workspaces, parallel calc / calcDiff, rollouts.
+#include <omp.h>
+
 #include <algorithm>
 
 #include "locomo/core/memory.hpp"
@@ -31,6 +33,7 @@ ShootingProblem::ShootingProblem(const VecRef& x0, std::vector<std::shared_ptr<A
   terminal_data_ = terminal_->createData();
   terminal_->fitConstraintData(*terminal_data_);
   collect_uses();
+  fit_workspaces();
   std::vector<const void*> buffers{terminal_data_.get()};
   for (const auto& d : running_data_) buffers.push_back(d.get());
   advise_huge_pages(buffers);
@@ -48,6 +51,21 @@ void ShootingProblem::set_nthreads(int n) {
   if (n < 1 || n > max_threads)
     throw std::invalid_argument("nthreads must be in [1, " + std::to_string(max_threads) + "], got " + std::to_string(n));
   nthreads_ = n;
+  fit_workspaces();
+}
+
+void ShootingProblem::fit_workspaces() {
+  if (workspaces_.size() > std::size_t(nthreads_)) workspaces_.resize(std::size_t(nthreads_));
+  while (workspaces_.size() < std::size_t(nthreads_)) workspaces_.push_back(running_[0]->state()->createWorkspace());
+}
+
+Workspace* ShootingProblem::workspace() const {
+  const int t = omp_get_thread_num();  // 0 outside a parallel region
+  return t < int(workspaces_.size()) ? workspaces_[std::size_t(t)].get() : nullptr;
+}
+
+int ShootingProblem::workspace_count() const {
+  return int(std::count_if(workspaces_.begin(), workspaces_.end(), [](const auto& w) { return w != nullptr; }));
 }
 
 ShootingProblem::Lock::Lock(const ShootingProblem& problem, const char* what) : problem_(problem) {
@@ -153,11 +171,13 @@ void ShootingProblem::check_trajectory(const std::vector<VectorXd>& xs, const st
 
 double ShootingProblem::calc(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) {
   const long n = long(T());
-  // a node's constraints right after its calc, on its thread (they may read its workspace)
+  // a node's constraints right after its calc, in the same workspace (they may read what calc left)
   LOCOMO_FOR_NODES(n, {
+    const WorkspaceBinding ws(running_data_[i]->workspace, workspace());
     running_[i]->calc(*running_data_[i], xs[i], us[i]);
     if (running_[i]->constraints()) running_[i]->calcConstraints(*running_data_[i], xs[i], us[i]);
   });
+  const WorkspaceBinding ws(terminal_data_->workspace, workspace());
   terminal_->calc(*terminal_data_, xs.back());
   if (terminal_->constraints()) terminal_->calcConstraints(*terminal_data_, xs.back());
   cost_ = terminal_data_->cost;
@@ -168,9 +188,11 @@ double ShootingProblem::calc(const std::vector<VectorXd>& xs, const std::vector<
 void ShootingProblem::calcDiff(const std::vector<VectorXd>& xs, const std::vector<VectorXd>& us) {
   const long n = long(T());
   LOCOMO_FOR_NODES(n, {
+    const WorkspaceBinding ws(running_data_[i]->workspace, workspace());
     running_[i]->calcDiff(*running_data_[i], xs[i], us[i]);
     if (running_[i]->constraints()) running_[i]->calcConstraintsDiff(*running_data_[i], xs[i], us[i]);
   });
+  const WorkspaceBinding ws(terminal_data_->workspace, workspace());
   terminal_->calcDiff(*terminal_data_, xs.back());
   if (terminal_->constraints()) terminal_->calcConstraintsDiff(*terminal_data_, xs.back());
 }
@@ -180,10 +202,12 @@ double ShootingProblem::rollout(const std::vector<VectorXd>& us, std::vector<Vec
   xs[0] = x0_;
   cost_ = 0.;
   for (std::size_t i = 0; i < T(); ++i) {
+    const WorkspaceBinding ws(running_data_[i]->workspace, workspace());
     running_[i]->calc(*running_data_[i], xs[i], us[i]);
     xs[i + 1] = running_data_[i]->xnext;
     cost_ += running_data_[i]->cost;
   }
+  const WorkspaceBinding ws(terminal_data_->workspace, workspace());
   terminal_->calc(*terminal_data_, xs.back());
   return cost_ += terminal_data_->cost;
 }
@@ -202,6 +226,7 @@ std::vector<VectorXd> ShootingProblem::quasiStatic(const std::vector<VectorXd>& 
   for (std::size_t i = 0; i < T(); ++i) {
     running_[i]->state()->check_state("xs[" + std::to_string(i) + "]", xs[i]);
     us[i] = VectorXd::Zero(running_[i]->nu());
+    const WorkspaceBinding ws(running_data_[i]->workspace, workspace());
     running_[i]->quasiStatic(*running_data_[i], us[i], xs[i]);
   }
   return us;

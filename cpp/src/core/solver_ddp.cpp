@@ -132,6 +132,7 @@ bool SolverDDP::evaluate(bool recalc) {
     // the running nodes wait for the backward pass (pipelinedBackwardPass): each one is differentiated
     // just before its Riccati step reads the derivatives (still in cache), or on the other thread
     ScopedTimer timer(timings_.calc_diff);
+    const WorkspaceBinding ws(problem_->terminal_data()->workspace, problem_->workspace());
     problem_->terminal_model()->calcDiff(*problem_->terminal_data(), xs_.back());
     pending_diff_ = long(problem_->T()) - 1;
   }
@@ -337,7 +338,10 @@ bool SolverDDP::pipelinedBackwardPass() {
     const long t = next.fetch_sub(1, std::memory_order_relaxed);
     if (t < 0) return false;
     const std::size_t i = std::size_t(t);
-    errors.run([&] { models[i]->calcDiff(*datas[i], xs_[i], us_[i]); });
+    errors.run([&] {
+      const WorkspaceBinding ws(datas[i]->workspace, problem_->workspace());  // this thread's
+      models[i]->calcDiff(*datas[i], xs_[i], us_[i]);
+    });
     diff_ready_[i].store(true, std::memory_order_release);
     return true;
   };
@@ -491,7 +495,10 @@ double SolverDDP::forwardPass(double alpha, double cost_limit) {
     us_try_[t].noalias() -= alpha * k_[t];
     us_try_[t].noalias() -= K_[t] * dx_[t];
     clampControl(t, us_try_[t]);
-    models[t]->calc(*datas[t], xs_try_[t], us_try_[t]);
+    {
+      const WorkspaceBinding ws(datas[t]->workspace, problem_->workspace());
+      models[t]->calc(*datas[t], xs_try_[t], us_try_[t]);
+    }
     ++timings_.forward_nodes;
     cost += datas[t]->cost;
     xnext_ = datas[t]->xnext;
@@ -505,6 +512,7 @@ double SolverDDP::forwardPass(double alpha, double cost_limit) {
     dx_[T] = (alpha - 1.) * fs_[T];
     tstate.integrate(xnext_, dx_[T], xs_try_[T]);
   }
+  const WorkspaceBinding ws(problem_->terminal_data()->workspace, problem_->workspace());
   problem_->terminal_model()->calc(*problem_->terminal_data(), xs_try_[T]);
   cost += problem_->terminal_data()->cost;
   return std::isfinite(cost) ? cost : std::numeric_limits<double>::infinity();

@@ -1,9 +1,28 @@
-// StateVector (Euclidean states) and State's defaults.
+// StateVector (Euclidean states), State's defaults, the workspace slot of node data (workspace.hpp).
+#include <cstdlib>
 #include <random>
+#include <string>
 
 #include "locomo/core/state.hpp"
 
 namespace locomo {
+
+// ---------------------------------------------------------------- workspaces
+bool poison_workspaces() {
+  static const bool on = [] {
+    const char* env = std::getenv("LOCOMO_POISON_WORKSPACE");
+    return env && std::string(env) == "1";
+  }();
+  return on;
+}
+
+Workspace* WorkspaceSlot::own(const State& state) {
+  if (!own_made_) {  // a model evaluated on its own: the first call allocates
+    own_ = state.createWorkspace();
+    own_made_ = true;
+  }
+  return own_.get();
+}
 
 // ---------------------------------------------------------------- StateVector
 StateVector::StateVector(int nx, int nv) : State(0, 0, nx) {

@@ -54,10 +54,9 @@ void update_constraint_frames(const Set& set, const pinocchio::Model& model, pin
 // ---------------------------------------------------------------- free forward dynamics
 DifferentialActionDataFreeFwdDynamics::DifferentialActionDataFreeFwdDynamics(
     const DifferentialActionModelFreeFwdDynamics& m)
-    : DifferentialActionData(m), pinocchio(m.multibody_state()->model()), tau(VectorXd::Zero(m.state()->nv())),
+    : DifferentialActionData(m), com(Eigen::Vector3d::Zero()), vcom(com), acom(com),
+      Minv(MatrixXd::Zero(m.state()->nv(), m.state()->nv())), tau(VectorXd::Zero(m.state()->nv())),
       dtau_du(m.actuation()->selection()) {
-  pinocchio.Minv.setZero();
-  multibody.pinocchio = &pinocchio;
   multibody.tau = &tau;
   multibody.dtau_du = &dtau_du;
 }
@@ -84,35 +83,46 @@ DataCollector* DifferentialActionModelFreeFwdDynamics::shared(DifferentialAction
 void DifferentialActionModelFreeFwdDynamics::calcDynamics(DifferentialActionData& data, const VecRef& x,
                                                           const VecRef& u) const {
   auto& d = static_cast<DifferentialActionDataFreeFwdDynamics&>(data);
+  auto& pin = take_pinocchio(d.workspace, *mstate_);
+  d.multibody.pinocchio = &pin;
   const auto& model = mstate_->model();
   const int nq = mstate_->nq(), nv = mstate_->nv();
   const auto q = x.head(nq);
   const auto v = x.tail(nv);
   actuation_->calc(d.tau, u);
-  pinocchio::aba(model, d.pinocchio, q, v, d.tau);
-  d.xout = d.pinocchio.ddq;
+  pinocchio::aba(model, pin, q, v, d.tau);
+  d.xout = pin.ddq;
   // shared data for the residuals: kinematics at (q, v, a) (ABA leaves liMi, v and a_gf), frames, CoM
-  pinocchio::updateGlobalPlacements(model, d.pinocchio);
-  remove_gravity_bias(model, d.pinocchio);
-  pinocchio::updateFramePlacements(model, d.pinocchio);
-  pinocchio::centerOfMass(model, d.pinocchio, pinocchio::ACCELERATION, false);
+  pinocchio::updateGlobalPlacements(model, pin);
+  remove_gravity_bias(model, pin);
+  pinocchio::updateFramePlacements(model, pin);
+  pinocchio::centerOfMass(model, pin, pinocchio::ACCELERATION, false);
+  keep_com(pin, d);
 }
 
 void DifferentialActionModelFreeFwdDynamics::calcDynamicsDiff(DifferentialActionData& data, const VecRef& x,
                                                               const VecRef&) const {
   auto& d = static_cast<DifferentialActionDataFreeFwdDynamics&>(data);
+  auto& pin = take_pinocchio(d.workspace, *mstate_);
+  d.multibody.pinocchio = &pin;
   const auto& model = mstate_->model();
   const int nq = mstate_->nq(), nv = mstate_->nv();
   const auto q = x.head(nq);
   const auto v = x.tail(nv);
   // ∂a/∂q, ∂a/∂v and M⁻¹ (Carpentier & Mansard 2018); ∂a/∂u = M⁻¹ S
-  pinocchio::computeABADerivatives(model, d.pinocchio, q, v, d.tau, d.Fx.leftCols(nv), d.Fx.rightCols(nv),
-                                   d.pinocchio.Minv);
+  pinocchio::computeABADerivatives(model, pin, q, v, d.tau, d.Fx.leftCols(nv), d.Fx.rightCols(nv), d.Minv);
   if (actuation_->selects_last_joints())
-    d.Fu = d.pinocchio.Minv.rightCols(nu_);  // S = [0; I]
+    d.Fu = d.Minv.rightCols(nu_);  // S = [0; I]
   else
-    d.Fu.noalias() = d.pinocchio.Minv * d.dtau_du;
-  pinocchio::jacobianCenterOfMass(model, d.pinocchio, false);
+    d.Fu.noalias() = d.Minv * d.dtau_du;
+  // shared data for the residuals (data.hpp): ABA's derivatives leave oMi, the world velocities and
+  // accelerations at (q, v, a), the joint Jacobians and the kinematic derivatives; the local velocities
+  // and accelerations from them, the CoM and its Jacobian
+  for (pinocchio::JointIndex i = 1; i < pinocchio::JointIndex(model.njoints); ++i) {
+    pin.v[i] = pin.oMi[i].actInv(pin.ov[i]);
+    pin.a[i] = pin.oMi[i].actInv(pin.oa[i]);
+  }
+  pinocchio::jacobianCenterOfMass(model, pin, false);
 }
 
 // ---------------------------------------------------------------- contact forward dynamics
@@ -133,7 +143,6 @@ DifferentialActionDataContactFwdDynamics::DifferentialActionDataContactFwdDynami
       joint_dacc(m.multibody_state()->model().njoints, pinocchio::Motion::Zero()) {
   kkt.fext.assign(m.multibody_state()->model().njoints, pinocchio::Force::Zero());
   init_constraint_data(*m.contacts(), m.state()->ndx(), m.nu(), constraint_datas, contacts);
-  multibody.pinocchio = &m.multibody_state()->robot()->thread_data();  // (each calc points it to its thread's)
   multibody.tau = &tau;
   multibody.dtau_du = &dtau_du;
   multibody.contacts = &contacts;
@@ -169,7 +178,7 @@ DataCollector* DifferentialActionModelContactFwdDynamics::shared(DifferentialAct
 void DifferentialActionModelContactFwdDynamics::calcDynamics(DifferentialActionData& data, const VecRef& x,
                                                              const VecRef& u) const {
   auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
-  auto& pin = mstate_->robot()->node_workspace();
+  auto& pin = take_pinocchio(d.workspace, *mstate_);
   d.multibody.pinocchio = &pin;
   auto& k = d.kkt;
   const auto& model = mstate_->model();
@@ -223,7 +232,7 @@ void DifferentialActionModelContactFwdDynamics::calcDynamics(DifferentialActionD
 void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialActionData& data, const VecRef& x,
                                                                  const VecRef&) const {
   auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
-  auto& pin = mstate_->robot()->node_workspace();
+  auto& pin = take_pinocchio(d.workspace, *mstate_);
   d.multibody.pinocchio = &pin;
   auto& k = d.kkt;
   const auto& model = mstate_->model();
@@ -288,7 +297,7 @@ void DifferentialActionModelContactFwdDynamics::calcDynamicsDiff(DifferentialAct
 
 void DifferentialActionModelContactFwdDynamics::calcTerminal(DifferentialActionData& data, const VecRef& x) const {
   auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
-  auto& pin = mstate_->robot()->node_workspace();
+  auto& pin = take_pinocchio(d.workspace, *mstate_);
   d.multibody.pinocchio = &pin;
   const auto& model = mstate_->model();
   d.xout.setZero();
@@ -307,7 +316,7 @@ void DifferentialActionModelContactFwdDynamics::calcTerminal(DifferentialActionD
 void DifferentialActionModelContactFwdDynamics::calcTerminalDiff(DifferentialActionData& data,
                                                                  const VecRef& x) const {
   auto& d = static_cast<DifferentialActionDataContactFwdDynamics&>(data);
-  auto& pin = mstate_->robot()->node_workspace();
+  auto& pin = take_pinocchio(d.workspace, *mstate_);
   d.multibody.pinocchio = &pin;
   const auto& model = mstate_->model();
   const auto q = x.head(mstate_->nq());

@@ -52,7 +52,6 @@ ActionDataImpulseFwdDynamics::ActionDataImpulseFwdDynamics(const ActionModelImpu
       dtau_du(MatrixXd::Zero(m.state()->nv(), 0)) {
   kkt.fext.assign(m.multibody_state()->model().njoints, pinocchio::Force::Zero());
   init_constraint_data(*m.impulses(), m.state()->ndx(), 0, constraint_datas, contacts);
-  multibody.pinocchio = &m.multibody_state()->robot()->thread_data();  // (each calc points it to its thread's)
   multibody.tau = &tau;
   multibody.dtau_du = &dtau_du;
   multibody.contacts = &contacts;
@@ -94,7 +93,7 @@ void ActionModelImpulseFwdDynamics::quasiStatic(ActionData&, VecOut, const VecRe
 }
 
 void ActionModelImpulseFwdDynamics::calcImpulse(ActionDataImpulseFwdDynamics& d, const VecRef& x) const {
-  auto& pin = mstate_->robot()->node_workspace();
+  auto& pin = take_pinocchio(d.workspace, *mstate_);
   d.multibody.pinocchio = &pin;
   auto& k = d.kkt;
   const auto& model = mstate_->model();
@@ -138,7 +137,7 @@ void ActionModelImpulseFwdDynamics::calcImpulse(ActionDataImpulseFwdDynamics& d,
 }
 
 void ActionModelImpulseFwdDynamics::calcImpulseDiff(ActionDataImpulseFwdDynamics& d, const VecRef& x) const {
-  auto& pin = mstate_->robot()->node_workspace();
+  auto& pin = take_pinocchio(d.workspace, *mstate_);
   d.multibody.pinocchio = &pin;
   auto& k = d.kkt;
   const auto& model = mstate_->model();

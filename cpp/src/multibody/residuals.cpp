@@ -85,7 +85,7 @@ ResidualMultibody::ResidualMultibody(std::shared_ptr<StateMultibody> state, int 
 
 DataCollectorMultibody& ResidualMultibody::multibody(DataCollector* shared, const std::string& who) {
   auto* mb = dynamic_cast<DataCollectorMultibody*>(shared);
-  if (!mb || !mb->pinocchio)
+  if (!mb)
     throw std::invalid_argument(who +
                                 " needs the multibody data of its node: add it to the costs of a multibody action "
                                 "model, or evaluate it with ResidualEvaluator");

@@ -1,7 +1,5 @@
-// Robot: identity, per-thread Pinocchio data, joint / frame names and reference configurations.
+// Robot: identity, joint / frame names and reference configurations.
 #include <algorithm>
-#include <atomic>
-#include <limits>
 #include <pinocchio/algorithm/center-of-mass.hpp>
 
 #include "locomo/multibody/robot.hpp"
@@ -50,8 +48,6 @@ std::string unknown_name_message(const std::string& kind, const std::string& nam
 
 Robot::Robot(pinocchio::Model model, std::string name) : model_(std::move(model)), name_(std::move(name)) {
   if (model_.nv == 0) throw std::invalid_argument("robot '" + name_ + "' has no joint left (nv = 0)");
-  static std::atomic<std::uint64_t> robots_built{0};
-  id_ = ++robots_built;
   floating_base_ = model_.njoints > 1 && model_.joints[1].shortname() == "JointModelFreeFlyer";
   mass_ = pinocchio::computeTotalMass(model_);
   // what makes two models the same robot: joints, frames, masses (two loads of one URDF agree)
@@ -61,58 +57,6 @@ Robot::Robot(pinocchio::Model model, std::string name) : model_(std::move(model)
   for (const auto& f : model_.frames) mix(std::hash<std::string>()(f.name));
   for (const auto& inertia : model_.inertias) mix(std::hash<double>()(inertia.mass()));
   fingerprint_ = h;
-}
-
-pinocchio::Data& Robot::thread_data() const {
-  // a few robots per thread, most recently used first (a Data of a robot no longer used is dropped
-  // once kept_robots others have been used on this thread since)
-  constexpr std::size_t kept_robots = 8;
-  thread_local std::vector<std::pair<std::uint64_t, std::unique_ptr<pinocchio::Data>>> datas;
-  for (std::size_t i = 0; i < datas.size(); ++i) {
-    if (datas[i].first != id_) continue;
-    if (i > 0) std::rotate(datas.begin(), datas.begin() + long(i), datas.begin() + long(i) + 1);
-    return *datas.front().second;
-  }
-  if (datas.size() == kept_robots) datas.pop_back();
-  datas.emplace(datas.begin(), id_, std::make_unique<pinocchio::Data>(model_));
-  return *datas.front().second;
-}
-
-static bool poison_workspace() {
-  static const bool on = [] {
-    const char* env = std::getenv("LOCOMO_POISON_WORKSPACE");
-    return env && std::string(env) == "1";
-  }();
-  return on;
-}
-
-pinocchio::Data& Robot::node_workspace() const {
-  pinocchio::Data& d = thread_data();
-  if (!poison_workspace()) return d;
-  const double nan = std::numeric_limits<double>::quiet_NaN();
-  auto poison_placements = [&](auto& v, std::size_t first) {
-    for (std::size_t i = first; i < v.size(); ++i) {
-      v[i].rotation().setConstant(nan);
-      v[i].translation().setConstant(nan);
-    }
-  };
-  auto poison_motions = [&](auto& v, std::size_t first) {
-    for (std::size_t i = first; i < v.size(); ++i) v[i].toVector().setConstant(nan);
-  };
-  poison_placements(d.oMf, 0);
-  poison_placements(d.oMi, 1);
-  poison_placements(d.liMi, 1);
-  poison_motions(d.v, 1);
-  poison_motions(d.a, 1);
-  poison_motions(d.ov, 1);
-  poison_motions(d.oa, 1);
-  poison_motions(d.oa_gf, 1);
-  for (auto& c : d.com) c.setConstant(nan);
-  for (auto& c : d.vcom) c.setConstant(nan);
-  for (auto& c : d.acom) c.setConstant(nan);
-  for (auto* M : {&d.J, &d.dJ, &d.dVdq, &d.dAdq, &d.dAdv}) M->setConstant(nan);
-  d.Jcom.setConstant(nan);
-  return d;
 }
 
 std::vector<std::string> Robot::joint_names() const {

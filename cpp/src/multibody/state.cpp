@@ -4,6 +4,7 @@
 #include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/multibody/liegroup.hpp>
 
+#include "locomo/multibody/data.hpp"
 #include "locomo/multibody/state.hpp"
 
 namespace locomo {
@@ -60,6 +61,10 @@ void StateMultibody::check_state(std::string_view name, const VecRef& x) const {
   if (!pinocchio::isNormalized(model(), x.head(nq_), tolerance))
     throw std::invalid_argument(std::string(name) + ": its configuration is not normalized (a quaternion or SO(2) "
                                 "unit complex number of norm ≠ 1, e.g. all zeros; use pinocchio.normalize)");
+}
+
+std::unique_ptr<Workspace> StateMultibody::createWorkspace() const {
+  return std::make_unique<WorkspaceMultibody>(robot_->model());
 }
 
 bool StateMultibody::compatible_with(const State& other) const {

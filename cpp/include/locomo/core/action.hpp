@@ -26,6 +26,7 @@ struct ActionData {
   VectorXd c;         // constraint rows (ActionModel::calcConstraints), nc
   MatrixXd Cx, Cu;    // their Jacobians, nc × ndx and nc × nu
   std::shared_ptr<ConstraintStackData> constraints;  // null without constraints
+  WorkspaceSlot workspace;  // where calc / calcDiff compute (workspace.hpp): bound by the caller, or own
 };
 
 class ActionModel {
@@ -63,8 +64,8 @@ class ActionModel {
   void set_constraints(std::shared_ptr<ConstraintStack> constraints);
   const std::shared_ptr<ConstraintStack>& constraints() const { return constraints_; }
   int nc() const { return constraints_ ? constraints_->nc() : 0; }
-  /// data.c at (x, u), right after calc(data, x, u) on the same thread (the residuals may read what it
-  /// left in the thread's workspace); data.Cx, data.Cu the same after calcDiff. Terminal: u = 0.
+  /// data.c at (x, u), right after calc(data, x, u) with the same workspace bound (the residuals may
+  /// read what calc left there); data.Cx, data.Cu the same after calcDiff. Terminal: u = 0.
   void calcConstraints(ActionData& data, const VecRef& x, const VecRef& u) const;
   void calcConstraintsDiff(ActionData& data, const VecRef& x, const VecRef& u) const;
   void calcConstraints(ActionData& data, const VecRef& x) const;
@@ -86,7 +87,7 @@ class ActionModel {
  protected:
   /// The data the constraints' residuals read (the dynamics' shared data; null for the core models).
   virtual DataCollector* constraint_shared(ActionData&) const { return nullptr; }
-  /// Puts back in the thread's workspace what the constraints read at (x, u), when calc / calcDiff left
+  /// Puts back in the node's workspace what the constraints read at (x, u), when calc / calcDiff left
   /// another point there (RK4: its last stage); diff: after calcDiff.
   virtual void restoreConstraintWorkspace(ActionData&, const VecRef& /*x*/, const VecRef& /*u*/, bool /*diff*/) const {}
   ObjectId id_;
@@ -110,6 +111,7 @@ struct DifferentialActionData {
   VectorXd Lx, Lu;
   MatrixXd Lxx, Lxu, Luu;
   std::shared_ptr<CostSumData> costs;  // null without costs
+  WorkspaceSlot workspace;  // bound by the integrator to its node's workspace (workspace.hpp)
 };
 
 /// Continuous-time second-order dynamics a = f(q, v, u) plus a running cost ℓ(x, u) from a CostSum.

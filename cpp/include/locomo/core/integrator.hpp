@@ -3,6 +3,7 @@
 //   RK4: kᵢ = [vᵢ; aᵢ] at yᵢ, y₁ = x, y₂ = x ⊕ k₁ dt/2, y₃ = x ⊕ k₂ dt/2, y₄ = x ⊕ k₃ dt,
 //        x' = x ⊕ dt/6 (k₁ + 2k₂ + 2k₃ + k₄), cost dt/6 (ℓ₁ + 2ℓ₂ + 2ℓ₃ + ℓ₄).
 // Derivatives are the exact chain rule through the state's Jintegrate (Gauss–Newton Hessians).
+// The differential data compute in the node's workspace: each call binds it to them (workspace.hpp).
 #pragma once
 
 #include <array>

@@ -1,7 +1,8 @@
 // Shooting problem: x0, N running nodes and a terminal node; evaluates all nodes (in parallel).
 // Mutable for receding horizons and consensus loops: x0, a node's model (update_model) and the horizon
 // (circular_append) can change between solves; the node data and the solvers' buffers are reused where
-// sizes agree. A problem is used by one solve or evaluation at a time (Lock).
+// sizes agree. A problem is used by one solve or evaluation at a time (Lock). Its nodes compute in the
+// problem's workspaces, one per thread (workspace.hpp).
 #pragma once
 
 #include <atomic>
@@ -62,7 +63,14 @@ class ShootingProblem {
   const std::vector<std::shared_ptr<ActionData>>& running_datas() const { return running_data_; }
   const std::shared_ptr<ActionData>& terminal_data() const { return terminal_data_; }
   int nthreads() const { return nthreads_; }
+  /// Also sizes the workspaces: one per thread.
   void set_nthreads(int n);
+  /// The workspace of the calling thread (its OpenMP thread number in a region of nthreads() threads,
+  /// else the first one), to bind to a node's data around its calc / calcDiff (WorkspaceBinding);
+  /// null for states without workspaces. Every evaluation of the problem and the solvers' passes do.
+  Workspace* workspace() const;
+  /// Workspaces held (nthreads() for robots, 0 for states without workspaces).
+  int workspace_count() const;
   double cost() const { return cost_; }
 
  private:
@@ -78,6 +86,8 @@ class ShootingProblem {
   /// The use counts of every node's parts (deduplicated), held by a Lock.
   void collect_uses() const;
   mutable std::vector<const UseCount*> uses_;
+  void fit_workspaces();
+  std::vector<std::unique_ptr<Workspace>> workspaces_;  // one per thread (State::createWorkspace)
   int nthreads_ = 1;
   double cost_ = 0.;
   long revision_ = 0;

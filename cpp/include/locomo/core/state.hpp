@@ -5,6 +5,7 @@
 #include <cstdint>
 
 #include "locomo/core/fwd.hpp"
+#include "locomo/core/workspace.hpp"
 
 namespace locomo {
 
@@ -50,7 +51,10 @@ class State {
   /// integrators use it to skip products.
   virtual int dense_jacobian_block() const { return ndx_; }
 
-  /// Throws unless x has size nx and is finite.
+  /// The workspace the nodes of this state compute in (workspace.hpp): null when they need none (the
+  /// default); robots: a Pinocchio Data (StateMultibody).
+  virtual std::unique_ptr<Workspace> createWorkspace() const { return nullptr; }
+
   /// Throws std::invalid_argument naming `name` unless x is a valid state: size nx, finite, and (robots)
   /// unit quaternions and unit complex numbers of SO(2) joints.
   virtual void check_state(std::string_view name, const VecRef& x) const { check_vector(name, x, nx_); }

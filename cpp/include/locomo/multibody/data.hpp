@@ -9,9 +9,9 @@
 //                   derivatives), and Jcom (jacobianCenterOfMass).
 // A residual that needs more computes it itself: the placement of its own frame (updateFramePlacement),
 // centroidal momentum derivatives, ...
-// `pinocchio` is valid during the node's calc / calcDiff only: contact and impulse dynamics compute into
-// the calling thread's Data (Robot::thread_data), shared by all nodes that thread evaluates. (Free
-// dynamics keep one per node: their calcDiff, computeABADerivatives, leaves calc's local velocities.)
+// `pinocchio` is valid during the node's calc / calcDiff only: every multibody node (free, contact,
+// impulse dynamics) computes into the Data of the workspace bound to it for that call (WorkspaceMultibody,
+// core/workspace.hpp), shared with the other nodes its thread evaluates.
 #pragma once
 
 #include <vector>
@@ -34,8 +34,23 @@ struct ContactForceData {
   pinocchio::ReferenceFrame reference_frame = pinocchio::LOCAL;
 };
 
+/// The workspace of a robot's nodes: one Pinocchio Data (StateMultibody::createWorkspace).
+struct WorkspaceMultibody : public Workspace {
+  explicit WorkspaceMultibody(const pinocchio::Model& model) : pinocchio(model) {}
+  /// What the dynamics compute (placements, velocities, accelerations, Jacobians, kinematic
+  /// derivatives, CoM) ← NaN.
+  void poison() override;
+  pinocchio::Data pinocchio;
+};
+
+/// The Pinocchio Data a multibody node computes in at the start of its calc / calcDiff:
+/// WorkspaceSlot::take (the bound workspace, else the data's own; poisoned under LOCOMO_POISON_WORKSPACE=1).
+inline pinocchio::Data& take_pinocchio(WorkspaceSlot& slot, const StateMultibody& state) {
+  return static_cast<WorkspaceMultibody*>(slot.take(state))->pinocchio;  // the state's kind (createWorkspace)
+}
+
 struct DataCollectorMultibody : public DataCollector {
-  pinocchio::Data* pinocchio = nullptr;  // owned by the dynamics data or by the thread (see above)
+  pinocchio::Data* pinocchio = nullptr;  // the node's workspace's, set by each calc / calcDiff (see above)
   const VectorXd* tau = nullptr;         // joint torques τ = S u
   const MatrixXd* dtau_du = nullptr;     // S
   std::vector<ContactForceData>* contacts = nullptr;  // null without contacts

@@ -7,7 +7,8 @@
 //            damping for rank-deficient Jc (it solves Jc a + a0 + ρ λ = 0). Derivatives (eq. 3.16): the
 //            same system with right-hand side −[∂RNEA(q, v, a, λ)/∂x − S ∂u; ∂(Jc a + a0)/∂x], from
 //            computeRNEADerivatives and the frame acceleration derivatives.
-// Both fill DataCollectorMultibody (see data.hpp) for the residuals of their costs.
+// Both compute in the workspace bound to their data (data.hpp, WorkspaceMultibody) and fill
+// DataCollectorMultibody for the residuals of their costs.
 #pragma once
 
 #include "locomo/core/action.hpp"
@@ -20,7 +21,9 @@ class DifferentialActionModelFreeFwdDynamics;
 
 struct DifferentialActionDataFreeFwdDynamics : public DifferentialActionData {
   explicit DifferentialActionDataFreeFwdDynamics(const DifferentialActionModelFreeFwdDynamics& model);
-  pinocchio::Data pinocchio;
+  // The Pinocchio work happens in the node's workspace (data.hpp); the node keeps what outlives a call
+  Eigen::Vector3d com, vcom, acom;  // CoM position, velocity, acceleration at the last calc
+  MatrixXd Minv;                    // M⁻¹ at the last calcDiff
   VectorXd tau;
   MatrixXd dtau_du;
   DataCollectorMultibody multibody;
@@ -79,8 +82,8 @@ class DifferentialActionModelContactFwdDynamics;
 
 struct DifferentialActionDataContactFwdDynamics : public DifferentialActionData {
   explicit DifferentialActionDataContactFwdDynamics(const DifferentialActionModelContactFwdDynamics& model);
-  // The Pinocchio work happens in the calling thread's Data (Robot::thread_data), which the residuals
-  // read through `multibody` during calc / calcDiff; the node keeps only what outlives them.
+  // The Pinocchio work happens in the node's workspace (data.hpp), which the residuals read through
+  // `multibody` during calc / calcDiff; the node keeps only what outlives them.
   Eigen::Vector3d com, vcom, acom;  // CoM position, velocity, acceleration at the last calc
   VectorXd tau;
   MatrixXd dtau_du;

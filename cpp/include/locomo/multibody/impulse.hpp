@@ -54,7 +54,7 @@ class ActionModelImpulseFwdDynamics;
 
 struct ActionDataImpulseFwdDynamics : public ActionData {
   explicit ActionDataImpulseFwdDynamics(const ActionModelImpulseFwdDynamics& model);
-  // Pinocchio work in the calling thread's Data (Robot::thread_data), as for contact dynamics
+  // Pinocchio work in the node's workspace (data.hpp), as for contact dynamics
   Eigen::Vector3d com, vcom, acom;  // CoM position, velocity, acceleration at the last calc
   ConstraintKKTData kkt;
   VectorXd zero_nv, dv, w;  // Δv = v⁺ − v⁻, w = v⁺ + e v⁻

@@ -68,23 +68,12 @@ class Robot {
   /// Rotor inertia reflected at the joints (rotor inertia · gear ratio², from the SRDF rotor parameters).
   const VectorXd& armature() const { return model_.armature; }
 
-  /// A Pinocchio Data of this model owned by the calling thread. Contact and impulse nodes compute into it
-  /// (each calc and calcDiff recomputes what it needs from x and u), so one Data per thread stays in
-  /// cache from node to node, where one per node (~400 kB for ANYmal, little of it touched) would not.
-  pinocchio::Data& thread_data() const;
-  /// thread_data() at the start of a node's calc or calcDiff. With LOCOMO_POISON_WORKSPACE=1 in the
-  /// environment, what the dynamics compute there (placements, velocities, accelerations, Jacobians,
-  /// kinematic derivatives, CoM) is first overwritten with NaN, so a residual that reads what another
-  /// node (or this node's calc, from calcDiff) left there gives NaN and fails the FD tests.
-  pinocchio::Data& node_workspace() const;
-
  private:
   pinocchio::Model model_;
   std::string name_;
   bool floating_base_;
   double mass_;
   std::size_t fingerprint_ = 0;
-  std::uint64_t id_;  // unique per robot built in this process: the key of thread_data
 };
 
 /// Close matches of `name` among `candidates` (edit distance), best first, for error messages.

@@ -17,6 +17,8 @@ class StateMultibody : public State {
   VectorXd rand() const override;  // random q within limits (base within ±1 m), v ~ U(−1, 1)
   VectorXd rand(std::uint64_t seed) const override;  // the same distribution, seeded (q normalized)
   bool compatible_with(const State& other) const override;  // the same robot model
+  /// A WorkspaceMultibody: one Pinocchio Data of the robot (data.hpp).
+  std::unique_ptr<Workspace> createWorkspace() const override;
   std::string describe() const override;
   void check_state(std::string_view name, const VecRef& x) const override;
   void integrate(const VecRef& x, const VecRef& dx, VecOut xout) const override;
