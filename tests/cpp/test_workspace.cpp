@@ -31,8 +31,8 @@ static VectorXd random_vector(int n, std::mt19937_64& generator) {
   return v;
 }
 
-/// Costs whose residuals read the workspace: a frame placement, a frame velocity (kinematic
-/// derivatives), the CoM (Jcom).
+/// Costs whose residuals read the workspace: a frame placement, frame velocities (kinematic
+/// derivatives, local joint velocities), the CoM (Jcom).
 static std::shared_ptr<CostSum> costs_reading_the_workspace(const std::shared_ptr<StateMultibody>& state, int nu) {
   auto costs = std::make_shared<CostSum>(state, nu);
   Eigen::Matrix4d placement = Eigen::Matrix4d::Identity();
@@ -41,6 +41,8 @@ static std::shared_ptr<CostSum> costs_reading_the_workspace(const std::shared_pt
   Eigen::VectorXd twist(6);
   twist << 0.1, -0.2, 0.3, 0., 0.5, -0.1;
   costs->add("foot velocity", std::make_shared<ResidualFrameVelocity>(state, "RH_FOOT", twist, "local", nu), 1.);
+  costs->add("foot velocity (world axes)",  // reads the local joint velocities in calcDiff too
+             std::make_shared<ResidualFrameVelocity>(state, "LH_FOOT", twist, "world_aligned", nu), 1.);
   costs->add("com", std::make_shared<ResidualCoMPosition>(state, Eigen::Vector3d(0.1, 0., 0.5), nu), 1.);
   return costs;
 }
