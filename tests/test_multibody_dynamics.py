@@ -336,11 +336,11 @@ def test_shared_kinematics_for_the_residuals():
         np.testing.assert_allclose(data.com, pdata.com[0], atol=1e-10)
 
 
-def test_contact_nodes_of_one_robot_share_the_thread_data_safely():
-    """Contact and impulse nodes compute in their thread's Pinocchio data, which all nodes of the robot
-    share: a node's calcDiff after another node's calc gives the derivatives of calc and calcDiff in a row
-    (also for residuals that read the shared kinematics), and solves on two Python threads at once equal
-    the same solves one after the other."""
+def test_contact_nodes_of_one_robot_share_a_workspace_safely():
+    """Contact and impulse nodes (called on their own: each in its data's workspace): a node's calcDiff
+    after another node's calc gives the derivatives of calc and calcDiff in a row (also for residuals
+    that read the kinematics), and solves on two Python threads at once (each problem binding its
+    own workspaces) equal the same solves one after the other."""
     import threading
 
     from locomo import scenarios
