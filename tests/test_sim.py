@@ -232,8 +232,8 @@ def test_constrained_window_nodes(constrained_jump_plan):
 
 
 def test_constrained_biped_jump_is_shorter():
-    """talos_legs_jump's constrained variant (gaits.BipedGait.jumping): half the flight (8 nodes of 30 ms
-    instead of 16; its apex and length scaled with it), as many landed nodes as push-off ones, every node
+    """talos_legs_jump's constrained variant (gaits.BipedGait.jumping): a quarter of the flight (4 nodes of
+    30 ms instead of 16; its apex and length scaled with it), as many landed nodes as push-off ones, every node
     constrained; the published jump's phases unchanged (its costs: tests/test_gaits.py's parity)."""
     from locomo import scenarios
 
@@ -246,10 +246,17 @@ def test_constrained_biped_jump_is_shorter():
 
     published = scenarios.build("talos_legs_jump").problem
     constrained = scenarios.build("talos_legs_jump", constrained=True).problem
-    for problem, flight, landed in ((published, 16, 5 - 1), (constrained, 8, 10 - 1)):
+    for problem, flight, landed in ((published, 16, 5 - 1), (constrained, 4, 10 - 1)):
         kinds = phases(problem)   # the last landed node is the terminal one
         assert kinds == ["ground"] * 10 + ["flight"] * flight + ["impulse"] + ["ground"] * landed, kinds
     assert all(m.nc > 0 for m in constrained.running_models) and published.running_models[0].nc == 0
+
+
+def test_constrained_biped_jump_stands_under_mpc():
+    """The hop lands and stands under constrained MPC within the effort limits; measured over 8 runs: final
+    base error 2.0–2.3 cm (docs/simulation.md; the 0.24 s flight tipped over in 3 of 5)."""
+    _, s = sim_run.simulate(sim_plan.solve_scenario("talos_legs_jump", constrained=True), "mpc")
+    assert not s["fell"] and s["final_base_error_m"] <= 0.03 and s["max_torque_ratio"] <= 1 + 1e-9, s
 
 
 def test_solo12_trot_stands_only_under_constrained_mpc():

@@ -282,6 +282,10 @@ class QuadrupedGait(GaitBuilder):
         return nodes
 
 
+# the constrained biped jump's flight: flying_knots / FLIGHT_DIVISOR nodes up, as many down (BipedGait.jumping)
+FLIGHT_DIVISOR = 4
+
+
 class BipedGait(GaitBuilder):
     """Biped gaits with 6D surface contacts; feet ordered (right, left)."""
 
@@ -349,16 +353,19 @@ class BipedGait(GaitBuilder):
     def jumping(self, x0, jump_height=0.1, jump_length=(0.0, 0.3, 0.0), dt=0.03, ground_knots=10, flying_knots=8):
         """The published jump (Crocoddyl's): flying_knots nodes rising to the apex, flying_knots falling,
         landed_knots = ground_knots / 2. Its 0.48 s flight needs a 2.35 m/s takeoff and its plan asks
-        2.1× Talos' torques. The constrained variant flies half as long (flying_knots / 2 nodes up, as many
-        down: 0.24 s), the apex at most the ballistic g t²/8 of that flight (7 cm), the jump's length
-        scaled with the flight (0.15 m: the same lateral takeoff speed), and settles as long as it pushed
-        off (ground_knots); with the same length and the half flight SolverCSQP stops "infeasible" at the
-        push-off's friction cones."""
+        2.1× Talos' torques. The constrained variant is a hop: a quarter of the flight (flying_knots / 4
+        nodes up, as many down: 0.12 s), the apex at most the ballistic g t²/8 of that flight (1.8 cm), the
+        jump's length scaled with the flight (0.075 m: the same lateral takeoff speed), and it settles as
+        long as it pushed off (ground_knots). With the same length and half the flight SolverCSQP stops
+        "infeasible" at the push-off's friction cones; with half the flight (0.24 s, 7 cm, 0.15 m) its
+        plan is within the limits but under constrained MPC the robot lands with its feet pitched and
+        yawed (up to 32° and 18°) and 4-6 cm off their targets, its CoM ahead of the soles, and tips
+        over on its toes in 3 of 5 runs (docs/simulation.md); the hop stands in every run."""
         if not self.constrained:
             return super().jumping(x0, jump_height, jump_length, dt, ground_knots, flying_knots,
                                    landed_knots=int(ground_knots / 2))
         check_positive(dt=dt, flying_knots=flying_knots)
-        half = max(int(flying_knots) // 2, 1)
+        half = max(int(flying_knots) // FLIGHT_DIVISOR, 1)
         flight = 2 * half * dt
         jump_height = min(jump_height, 9.81 * flight ** 2 / 8)
         jump_length = np.asarray(jump_length, dtype=float) * (half / flying_knots)
