@@ -360,7 +360,8 @@ class BipedGait(GaitBuilder):
         "infeasible" at the push-off's friction cones; with half the flight (0.24 s, 7 cm, 0.15 m) its
         plan is within the limits but under constrained MPC the robot lands with its feet pitched and
         yawed (up to 32° and 18°) and 4-6 cm off their targets, its CoM ahead of the soles, and tips
-        over on its toes in 3 of 5 runs (docs/simulation.md); the hop stands in every run."""
+        over on its toes: in 8 runs 3 fell and 2 ended 42 and 89 cm away (docs/simulation.md); the hop
+        stood in all 9 runs, 1.8-2.3 cm from its plan."""
         if not self.constrained:
             return super().jumping(x0, jump_height, jump_length, dt, ground_knots, flying_knots,
                                    landed_knots=int(ground_knots / 2))
