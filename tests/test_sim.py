@@ -253,8 +253,8 @@ def test_constrained_biped_jump_is_shorter():
 
 
 def test_constrained_biped_jump_stands_under_mpc():
-    """The hop lands and stands under constrained MPC within the effort limits; measured over 8 runs: final
-    base error 2.0–2.3 cm (docs/simulation.md; the 0.24 s flight tipped over in 3 of 5)."""
+    """The hop lands and stands under constrained MPC within the effort limits; measured over 9 runs: final
+    base error 1.8–2.3 cm (docs/simulation.md; of 8 runs of the 0.24 s flight 3 fell, 2 ended 42–89 cm off)."""
     _, s = sim_run.simulate(sim_plan.solve_scenario("talos_legs_jump", constrained=True), "mpc")
     assert not s["fell"] and s["final_base_error_m"] <= 0.03 and s["max_torque_ratio"] <= 1 + 1e-9, s
 
