@@ -74,8 +74,8 @@ add_library(locomo_core STATIC
   cpp/src/core/state.cpp cpp/src/core/activation.cpp cpp/src/core/residual.cpp cpp/src/core/cost.cpp
   cpp/src/core/constraint.cpp cpp/src/core/action.cpp cpp/src/core/integrator.cpp cpp/src/core/memory.cpp
   cpp/src/core/problem.cpp cpp/src/core/models.cpp
-  cpp/src/core/solver.cpp cpp/src/core/box_qp.cpp cpp/src/core/solver_ddp.cpp cpp/src/core/solver_kkt.cpp
-  cpp/src/core/solver_csqp.cpp)
+  cpp/src/core/solver.cpp cpp/src/core/box_qp.cpp cpp/src/core/riccati.cpp cpp/src/core/solver_ddp.cpp
+  cpp/src/core/solver_kkt.cpp cpp/src/core/solver_csqp.cpp)
 target_include_directories(locomo_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
                                               $<INSTALL_INTERFACE:include>)
 target_link_libraries(locomo_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
@@ -90,7 +90,7 @@ locomo_unity_groups(locomo_core
                cpp/src/core/constraint.cpp
   GROUP actions cpp/src/core/action.cpp cpp/src/core/integrator.cpp cpp/src/core/models.cpp
   GROUP problem cpp/src/core/problem.cpp cpp/src/core/memory.cpp
-  GROUP solvers cpp/src/core/solver.cpp cpp/src/core/box_qp.cpp cpp/src/core/solver_kkt.cpp)
+  GROUP solvers cpp/src/core/solver.cpp cpp/src/core/box_qp.cpp cpp/src/core/riccati.cpp cpp/src/core/solver_kkt.cpp)
 
 # Centroidal model (thesis ch. 2): only the core, one TU per concept (each compiles in seconds).
 add_library(locomo_centroidal STATIC cpp/src/centroidal/contacts.cpp cpp/src/centroidal/action.cpp

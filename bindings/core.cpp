@@ -585,5 +585,7 @@ void bind_core(nb::module_& m) {
       .def_rw("per_term_rho", &SolverCSQP::per_term_rho)
       .def_rw("adaptive_rho_tolerance", &SolverCSQP::adaptive_rho_tolerance)
       .def_rw("alphas", &SolverCSQP::alphas)
+      .def_rw("use_structure", &SolverCSQP::use_structure,
+              "structured Riccati products for Euler nodes of (q, v) states (same result, fewer flops)")
       .def_rw("infeasibility_window", &SolverCSQP::infeasibility_window);
 }

@@ -1,6 +1,8 @@
 // SolverCSQP: stage-wise SQP with an ADMM / Riccati QP (see csqp.hpp for the algorithm and papers).
 #include "locomo/core/csqp.hpp"
 
+#include "locomo/core/linalg.hpp"
+
 #include <algorithm>
 #include <cstdio>
 #include <limits>
@@ -71,7 +73,7 @@ void SolverCSQP::print_verbose(bool header) const {
 void SolverCSQP::fitWorkspace() {
   const std::size_t T = problem_->T();
   const auto& models = problem_->running_models();
-  for (auto* v : {&c_, &z_, &z_prev_, &y_, &rho_vec_, &row_scale_, &term_rho_, &w_, &Cd_, &dx_, &dxk_, &Vx_, &lambda_, &gx_, &xs_try_, &gap_try_})
+  for (auto* v : {&c_, &z_, &z_prev_, &y_, &rho_vec_, &row_scale_, &term_rho_, &w_, &Cd_, &dx_, &dxk_, &Vx_, &Vf_, &lambda_, &gx_, &xs_try_, &gap_try_})
     fit(*v, T + 1);
   for (auto* v : {&du_, &duk_, &gu_, &us_try_}) fit(*v, T);
   for (auto* m : {&Cx_, &Cu_, &Vxx_}) fit(*m, T + 1);
@@ -83,7 +85,7 @@ void SolverCSQP::fitWorkspace() {
     const int m = nc + (t < T && model.has_control_bounds() ? nu : 0);
     for (auto* v : {&c_[t], &z_[t], &z_prev_[t], &y_[t], &rho_vec_[t], &row_scale_[t], &term_rho_[t], &w_[t], &Cd_[t]})
       fit(*v, m);
-    for (auto* v : {&dx_[t], &dxk_[t], &Vx_[t], &lambda_[t], &gx_[t], &gap_try_[t]}) fit(*v, nx);
+    for (auto* v : {&dx_[t], &dxk_[t], &Vx_[t], &Vf_[t], &lambda_[t], &gx_[t], &gap_try_[t]}) fit(*v, nx);
     if (xs_try_[t].size() != model.state()->nx()) xs_try_[t] = model.state()->zero();
     fit(Cx_[t], m, nx);
     fit(Cu_[t], m, nu);
@@ -97,14 +99,11 @@ void SolverCSQP::fitWorkspace() {
     max_nu = std::max(max_nu, nu);
     max_rows = std::max(max_rows, m);
   }
-  if (FxTVxx_.rows() < max_nx) {
-    FxTVxx_ = Qxx_ = MatrixXd::Zero(max_nx, max_nx);
-    v_ = Qx_ = VectorXd::Zero(max_nx);
-  }
-  if (Qux_.rows() < max_nu || Qux_.cols() < max_nx) Qux_ = FuTVxx_ = MatrixXd::Zero(max_nu, max_nx);
+  if (v_.size() < max_nx) v_ = Qx_ = VectorXd::Zero(max_nx);
   if (Qu_.size() < max_nu) Qu_ = VectorXd::Zero(max_nu);
   if (CtR_.rows() < max_nx + max_nu || CtR_.cols() < max_rows) CtR_ = MatrixXd::Zero(max_nx + max_nu, max_rows);
   if (rowbuf_.size() < max_rows) rowbuf_ = VectorXd::Zero(max_rows);
+  riccati_.fit(*problem_);
 }
 
 // ---------------------------------------------------------------- constraint rows
@@ -243,85 +242,56 @@ bool SolverCSQP::backward(bool factorize) {
     Vx_[T] = dT.Lx - sigma * dxk_[T];
     Vx_[T].noalias() += Cx_[T].transpose() * w_[T];
   }
+  if (factorize) Vf_[T].noalias() = Vxx_[T] * fs_[T];
+  const bool two_threads = problem_->nthreads() > 1;
   for (long t = long(T) - 1; t >= 0; --t) {
     const ActionData& d = *datas[std::size_t(t)];
     const std::size_t i = std::size_t(t), n = i + 1;
     const int nx = int(d.Fx.cols()), nu = int(d.Fu.cols()), m = rows(i);
+    const double dt = use_structure ? riccati_.euler_dt(i) : 0.;
     linear_terms(i);
-    // v = V'x + V'xx f̄_{t+1}; Qx = gx + Fxᵀ v, Qu = gu + Fuᵀ v
-    auto v = v_.head(d.Fx.rows());
-    v = Vx_[n];
-    v.noalias() += Vxx_[n] * fs_[n];
-    auto Qx = Qx_.head(nx);
-    Qx = d.Lx - sigma * dxk_[i];
-    Qx.noalias() += Cx_[i].transpose() * w_[i];
-    Qx.noalias() += d.Fx.transpose() * v;
-    auto Qu = Qu_.head(nu);
-    Qu = d.Lu - sigma * duk_[i];
-    Qu.noalias() += Cu_[i].transpose() * w_[i];
-    Qu.noalias() += d.Fu.transpose() * v;
     if (factorize) {
-      auto FxTVxx = FxTVxx_.topLeftCorner(nx, d.Fx.rows());
-      FxTVxx.noalias() = d.Fx.transpose() * Vxx_[n];
-      auto Qxx = Qxx_.topLeftCorner(nx, nx);
-      Qxx = d.Lxx;
-      Qxx.diagonal().array() += sigma + reg_;
-      Qxx.noalias() += FxTVxx * d.Fx;
-      auto Qux = Qux_.topLeftCorner(nu, nx);
-      Qux = d.Lxu.transpose();
-      auto FuTVxx = FuTVxx_.topLeftCorner(nu, d.Fx.rows());
-      FuTVxx.noalias() = d.Fu.transpose() * Vxx_[n];
-      MatrixXd& Quu = Quu_[i];
-      Quu = d.Luu;
-      Quu.noalias() += FuTVxx * d.Fu;
+      // the shared Riccati step (riccati.hpp) with CSQP's terms added: σ I + Cᵀ diag(ρ) C (+ LM reg) in the
+      // Hessians; Qxx in place in Vxx_[i]
+      riccati_.quadratic(i, d, dt, Vxx_[n], Vxx_[i], two_threads && nx >= 48);
+      auto Qux = riccati_.Qux(nu, nx);
+      auto Quu = riccati_.Quu(nu);
+      Vxx_[i].diagonal().array() += sigma + reg_;
       Quu.diagonal().array() += sigma + reg_;
-      Qux.noalias() += FuTVxx * d.Fx;
       if (m > 0) {
         auto CtR = CtR_.topLeftCorner(nx + nu, m);
         CtR.topRows(nx).noalias() = Cx_[i].transpose() * rho_vec_[i].asDiagonal();
         CtR.bottomRows(nu).noalias() = Cu_[i].transpose() * rho_vec_[i].asDiagonal();
-        Qxx.noalias() += CtR.topRows(nx) * Cx_[i];
+        Vxx_[i].noalias() += CtR.topRows(nx) * Cx_[i];
         Qux.noalias() += CtR.bottomRows(nu) * Cx_[i];
         Quu.noalias() += CtR.bottomRows(nu) * Cu_[i];
       }
-      if (nu > 0) {
-        Eigen::LLT<Eigen::Ref<MatrixXd>> llt(Quu);  // in place: Quu_[t] keeps the factor
-        if (llt.info() != Eigen::Success) return false;
-        K_[i] = Qux;
-        llt.solveInPlace(K_[i]);  // K = Quu⁻¹ Qux (Crocoddyl's sign: du = −k − K dx)
-      }
-      // Vxx = Qxx − Quxᵀ K
-      Vxx_[i] = Qxx;
-      if (nu > 0) Vxx_[i].noalias() -= Qux.transpose() * K_[i];
-      for (int col = 0; col < nx; ++col)  // symmetric: the lower triangle's mean with the upper one
-        for (int row = col + 1; row < nx; ++row)
-          Vxx_[i](row, col) = Vxx_[i](col, row) = 0.5 * (Vxx_[i](row, col) + Vxx_[i](col, row));
+      if (nu > 0 && !riccati_.gains(nu, nx, Quu_[i], K_[i])) return false;  // Quu_[i] keeps Quu⁻¹
+      riccati_.valueHessian(nu, nx, K_[i], Vxx_[i]);  // Vxx = Qxx − Quxᵀ K
+      Vf_[i].noalias() = Vxx_[i] * fs_[i];  // V'xx f̄' is fixed until the next factorization
     }
+    // v = V'x + V'xx f̄_{t+1}; Qx = ℓx − σ dxᵏ + Cxᵀ w + Fxᵀ v, Qu = ℓu − σ duᵏ + Cuᵀ w + Fuᵀ v; k = Quu⁻¹ Qu
+    auto v = v_.head(d.Fx.rows());
+    v = Vx_[n] + Vf_[n];
+    auto Qx = Qx_.head(nx);
+    auto Qu = Qu_.head(nu);
+    riccati_.linear(i, d, dt, v, Qx, Qu);
+    Qx.noalias() -= sigma * dxk_[i];
+    Qx.noalias() += Cx_[i].transpose() * w_[i];
     if (nu > 0) {
-      k_[i] = Qu;
-      auto L = Quu_[i].triangularView<Eigen::Lower>();
-      L.solveInPlace(k_[i]);
-      L.transpose().solveInPlace(k_[i]);
+      Qu.noalias() -= sigma * duk_[i];
+      Qu.noalias() += Cu_[i].transpose() * w_[i];
+      k_[i].noalias() = Quu_[i] * Qu;
     }
-    Vx_[i] = Qx;
+    Vx_[i] = Qx;  // Vx = Qx − Quxᵀ k = Qx − Kᵀ Qu
     if (nu > 0) Vx_[i].noalias() -= K_[i].transpose() * Qu;
-    if (!Vx_[i].allFinite()) return false;
+    if (!all_finite(Vx_[i])) return false;
   }
   return true;
 }
 
 void SolverCSQP::forward() {
-  const std::size_t T = problem_->T();
-  const auto& datas = problem_->running_datas();
-  dx_[0] = fs_[0];
-  for (std::size_t t = 0; t < T; ++t) {
-    const ActionData& d = *datas[t];
-    du_[t] = -k_[t];
-    du_[t].noalias() -= K_[t] * dx_[t];
-    dx_[t + 1] = fs_[t + 1];
-    dx_[t + 1].noalias() += d.Fx * dx_[t];
-    dx_[t + 1].noalias() += d.Fu * du_[t];
-  }
+  linear_rollout(riccati_, *problem_, use_structure, fs_, K_, k_, dx_, du_, [](std::size_t) {});
 }
 
 bool SolverCSQP::balanceGlobalRho(double prim, double dual, double primal_scale, double dual_scale) {

@@ -5,7 +5,6 @@
 #include <cstdio>
 #include <thread>
 
-#include "locomo/core/integrator.hpp"
 #include "locomo/core/linalg.hpp"
 #include "locomo/core/memory.hpp"
 #include "locomo/core/solvers.hpp"
@@ -30,10 +29,6 @@ static bool fit_vectors(std::vector<VectorXd>& v, std::size_t n, SizeAt size_at)
       allocated = true;
     }
   return allocated;
-}
-
-static void fit_at_least(MatrixXd& M, int rows, int cols) {
-  if (M.rows() < rows || M.cols() < cols) M = MatrixXd::Zero(std::max<Eigen::Index>(rows, M.rows()), std::max<Eigen::Index>(cols, M.cols()));
 }
 
 void SolverDDP::fitWorkspace() {
@@ -71,31 +66,7 @@ void SolverDDP::fitWorkspace() {
     diff_ready_ = std::make_unique<std::atomic<bool>[]>(T);
     diff_ready_size_ = T;
   }
-  euler_dt_.resize(T);
-  int max_ndx = ndx_at(T), max_nu = 0;
-  for (std::size_t t = 0; t < T; ++t) {
-    const int ndx = ndx_at(t), nu = nu_at(t);
-    // symplectic-Euler nodes of (q, v) states get the structured Riccati products (eulerQFunction)
-    const State& state = *models[t]->state();
-    const double dt = models[t]->symplectic_euler_dt();
-    const bool second_order = state.split_tangent() && ndx == 2 * state.nv() && ndx_at(t + 1) == ndx;
-    const bool worth_it = state.nv() >= 6;  // tiny nodes (toys) are faster through the plain products
-    euler_dt_[t] = dt > 0. && second_order && worth_it ? dt : 0.;
-    max_ndx = std::max({max_ndx, ndx, ndx_at(t + 1)});
-    max_nu = std::max(max_nu, nu);
-  }
-  fit_at_least(riccati_.FxTVxx, max_ndx, max_ndx);
-  fit_at_least(riccati_.FuTVxx, max_nu, max_ndx);
-  fit_at_least(riccati_.Qux, max_nu, max_ndx);
-  fit_at_least(riccati_.Quu, max_nu, max_nu);
-  fit_at_least(riccati_.Linv, max_nu, max_nu);
-  fit_at_least(riccati_.QuuInv, max_nu, max_nu);
-  const int max_nv = (max_ndx + 1) / 2;
-  fit_at_least(riccati_.VB, max_ndx, max_nv);
-  fit_at_least(riccati_.BtW, max_nv, max_ndx);
-  fit_at_least(riccati_.BtVB, max_nv, max_nv);
-  fit_at_least(riccati_.BtVBAu, max_nv, max_nu);
-  if (riccati_.BtVxp.size() < max_nv) riccati_.BtVxp = VectorXd::Zero(max_nv);
+  riccati_.fit(*problem_);
   if (xnext_.size() != problem_->x0().size()) xnext_ = problem_->x0();
   if (allocated) {
     std::vector<const void*> buffers;  // per node, the first and the largest
@@ -147,164 +118,6 @@ bool SolverDDP::evaluate(bool recalc) {
 void SolverDDP::clampControl(std::size_t t, VecOut u) const {
   const auto& m = problem_->running_models()[t];
   if (options_.box && m->has_control_bounds()) u = u.cwiseMax(m->u_lb()).cwiseMin(m->u_ub());
-}
-
-/// Upper triangle ← lower triangle (the Riccati products fill the lower one only).
-template <class Mat>
-static void mirror_lower(Mat&& M) {
-  M.template triangularView<Eigen::StrictlyUpper>() = M.transpose();
-}
-
-/// S += L R for a symmetric result: the lower triangle only (mirrored later) once S is large enough for
-/// the triangular product to pay for its set-up; small nodes take the plain product.
-template <class Dst, class Lhs, class Rhs>
-static void add_symmetric_product(Dst&& S, const Lhs& L, const Rhs& R) {
-  if (S.rows() >= 16)
-    S.template triangularView<Eigen::Lower>() += L * R;
-  else
-    S.noalias() += L * R;
-}
-
-/// f() and g() on two OpenMP threads, or one after the other (no parallel region at all).
-template <class F, class G>
-static void run_both(bool two_threads, F&& f, G&& g) {
-  if (!two_threads) {
-    f();
-    g();
-    return;
-  }
-#pragma omp parallel sections num_threads(2)
-  {
-#pragma omp section
-    f();
-#pragma omp section
-    g();
-  }
-}
-
-void SolverDDP::denseQFunction(std::size_t t, const ActionData& d, bool two_threads) {
-  const int nu = int(d.Fu.cols()), ndx = int(d.Fx.cols()), ndx_next = int(d.Fx.rows());
-  const MatrixXd& V = Vxx_[t + 1];
-  auto FxTVxx = riccati_.FxTVxx.topLeftCorner(ndx, ndx_next);
-  auto FuTVxx = riccati_.FuTVxx.topLeftCorner(nu, ndx_next);
-  auto Qux = riccati_.Qux.topLeftCorner(nu, ndx);
-  auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
-  // Qxx = ℓxx + Fxᵀ V Fx and (Qux, Quu) are independent products
-  run_both(
-      two_threads && nu > 0,
-      [&] {
-        FxTVxx.noalias() = d.Fx.transpose() * V;
-        Vxx_[t] = d.Lxx;
-        add_symmetric_product(Vxx_[t], FxTVxx, d.Fx);
-      },
-      [&] {
-        if (nu == 0) return;
-        FuTVxx.noalias() = d.Fu.transpose() * V;
-        Qux = d.Lxu.transpose();
-        Qux.noalias() += FuTVxx * d.Fx;
-        Quu = d.Luu;
-        Quu.noalias() += FuTVxx * d.Fu;
-      });
-  Qx_[t] = d.Lx;
-  Qx_[t].noalias() += d.Fx.transpose() * Vxp_[t + 1];
-  if (nu > 0) {
-    Qu_[t] = d.Lu;
-    Qu_[t].noalias() += d.Fu.transpose() * Vxp_[t + 1];
-  }
-}
-
-/// out = Bᵀ X for an Euler node, B = [dt² Jdx_q; dt I] with Jdx_q = blockdiag(Ddx, I) (see
-/// eulerQFunction): dt² times the q rows of X (through Ddx), plus dt times its v rows. X has 2n rows,
-/// out n (matrices or vectors).
-template <class DdxBlock, class In, class Out>
-static void multiply_Bt(const DdxBlock& Ddx, double dt, const In& X, Out&& out) {
-  const int k = int(Ddx.rows()), n = int(out.rows()), m = n - k;
-  const double dt2 = dt * dt;
-  out = dt * X.bottomRows(n);
-  add_Dt_times(Ddx, dt2, X.topRows(k), out.topRows(k));
-  out.bottomRows(m) += dt2 * X.middleRows(k, m);
-}
-
-// Symplectic Euler on x = (q, v) (IntegratedActionModelEuler): with A = ∂a/∂x, Au = ∂a/∂u (the
-// differential model's Fx, Fu), Jx_q = blockdiag(Dx, I), Jdx_q = blockdiag(Ddx, I) (k × k blocks),
-//   Fx = E + B A,  Fu = B Au,  E = [[Jx_q, dt Jdx_q], [0, I]],  B = [dt² Jdx_q; dt I].
-// Products with E and B cost O(ndx²); only four dense products remain, with inner size nv:
-//   W = V Fx = V E + (V B) A,   Qxx = ℓxx + Eᵀ W + Aᵀ (Bᵀ W),
-//   Qux = ℓxuᵀ + Auᵀ (Bᵀ W),    Quu = ℓuu + Auᵀ (Bᵀ V B) Au,  and Qx, Qu through Bᵀ V'x
-// (about half the flops of the dense Fxᵀ V Fx, Fuᵀ V Fx, Fuᵀ V Fu). Identities used: the v columns
-// of W are V B / dt, the v rows of Eᵀ W are Bᵀ W / dt.
-void SolverDDP::eulerQFunction(std::size_t t, const ActionData& data, double dt, int k, bool two_threads) {
-  const auto& d = static_cast<const IntegratedActionDataEuler&>(data);
-  const int N = int(d.Fx.cols()), n = N / 2, nu = int(d.Fu.cols()), m = n - k;
-  const MatrixXd& V = Vxx_[t + 1];
-  const MatrixXd& A = d.differential->Fx;
-  const MatrixXd& Au = d.differential->Fu;
-  const auto Dx = d.Jx_q.topLeftCorner(k, k);
-  const auto Ddx = d.Jdx_q.topLeftCorner(k, k);
-  const double dt2 = dt * dt;
-  auto W = riccati_.FxTVxx.topLeftCorner(N, N);
-  auto VB = riccati_.VB.topLeftCorner(N, n);
-  auto BtW = riccati_.BtW.topLeftCorner(n, N);
-  auto Qux = riccati_.Qux.topLeftCorner(nu, N);
-  auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
-  // V B = dt² V[:, q] Jdx_q + dt V[:, v]
-  times_D(V.leftCols(k), Ddx, dt2, VB.leftCols(k));
-  VB.rightCols(m) = dt2 * V.middleCols(k, m);
-  VB += dt * V.rightCols(n);
-  // W = [V[:, q] Jx_q, V B / dt] + (V B) A and Bᵀ W; on two threads by column halves q | v (each column
-  // of Bᵀ W needs that column of W only), else in one product
-  times_D(V.leftCols(k), Dx, 1., W.leftCols(k));
-  W.middleCols(k, m) = V.middleCols(k, m);
-  W.rightCols(n) = VB / dt;
-  if (two_threads) {
-    run_both(
-        true,
-        [&] {
-          W.leftCols(n).noalias() += VB * A.leftCols(n);
-          multiply_Bt(Ddx, dt, W.leftCols(n), BtW.leftCols(n));
-        },
-        [&] {
-          W.rightCols(n).noalias() += VB * A.rightCols(n);
-          multiply_Bt(Ddx, dt, W.rightCols(n), BtW.rightCols(n));
-        });
-  } else {
-    W.noalias() += VB * A;
-    multiply_Bt(Ddx, dt, W, BtW);
-  }
-  run_both(
-      two_threads && nu > 0,
-      [&] {
-        // Qxx = ℓxx + Eᵀ W + Aᵀ (Bᵀ W): Eᵀ W = [Jx_qᵀ W[q, :]; Bᵀ W / dt]
-        Vxx_[t] = d.Lxx;
-        add_Dt_times(Dx, 1., W.topRows(k), Vxx_[t].topRows(k));
-        Vxx_[t].middleRows(k, m) += W.middleRows(k, m);
-        Vxx_[t].bottomRows(n) += BtW / dt;
-        add_symmetric_product(Vxx_[t], A.transpose(), BtW);
-      },
-      [&] {
-        if (nu == 0) return;
-        Qux = d.Lxu.transpose();
-        Qux.noalias() += Au.transpose() * BtW;
-        auto BtVB = riccati_.BtVB.topLeftCorner(n, n);
-        multiply_Bt(Ddx, dt, VB, BtVB);
-        auto BtVBAu = riccati_.BtVBAu.topLeftCorner(n, nu);
-        BtVBAu.noalias() = BtVB * Au;
-        Quu = d.Luu;
-        Quu.noalias() += Au.transpose() * BtVBAu;
-      });
-  // Qx = ℓx + Eᵀ V'x + Aᵀ (Bᵀ V'x),  Qu = ℓu + Auᵀ (Bᵀ V'x)  (V'x at the end of the gap)
-  const VectorXd& Vxp = Vxp_[t + 1];
-  auto BtVxp = riccati_.BtVxp.head(n);
-  multiply_Bt(Ddx, dt, Vxp, BtVxp);
-  Qx_[t] = d.Lx;
-  add_Dt_times(Dx, 1., Vxp.head(k), Qx_[t].head(k));
-  Qx_[t].segment(k, m) += Vxp.segment(k, m);
-  Qx_[t].tail(n) += BtVxp / dt;
-  Qx_[t].noalias() += A.transpose() * BtVxp;
-  if (nu > 0) {
-    Qu_[t] = d.Lu;
-    Qu_[t].noalias() += Au.transpose() * BtVxp;
-  }
 }
 
 void SolverDDP::startBackwardPass() {
@@ -373,68 +186,53 @@ bool SolverDDP::pipelinedBackwardPass() {
 }
 
 bool SolverDDP::riccatiStep(long t, bool allow_two_threads) {
-  const auto& models = problem_->running_models();
-  const ActionData& d = *problem_->running_datas()[std::size_t(t)];
-  const int nu = models[std::size_t(t)]->nu(), ndx = int(d.Fx.cols());
+  const std::size_t i = std::size_t(t);
+  const auto& m = *problem_->running_models()[i];
+  const ActionData& d = *problem_->running_datas()[i];
+  const int nu = m.nu(), ndx = int(d.Fx.cols());
   // V'x at the end of the gap: Vx' + Vxx' f̄' (gaps are zero when feasible)
   Vxp_[t + 1] = Vx_[t + 1];
   if (!is_feasible_) Vxp_[t + 1].noalias() += Vxx_[t + 1] * fs_[t + 1];
-  auto Qux = riccati_.Qux.topLeftCorner(nu, ndx);
-  auto Quu = riccati_.Quu.topLeftCorner(nu, nu);
-  // Qxx (lower triangle, in place in Vxx_[t]), Qux, Quu in a workspace shared by all nodes (it stays in
-  // cache); on two threads for large nodes (humanoids)
-  const bool two_threads = allow_two_threads && ndx >= 48;
-  const double euler_dt = euler_dt_[std::size_t(t)];
-  if (use_structure && euler_dt > 0.)
-    eulerQFunction(std::size_t(t), d, euler_dt, models[std::size_t(t)]->state()->dense_jacobian_block(),
-                   two_threads);
-  else
-    denseQFunction(std::size_t(t), d, two_threads);
+  // Qxx (lower triangle, in place in Vxx_[t]), Qux, Quu in the Riccati workspace (it stays in cache); on
+  // two threads for large nodes (humanoids)
+  const double dt = use_structure ? riccati_.euler_dt(i) : 0.;
+  riccati_.quadratic(i, d, dt, Vxx_[t + 1], Vxx_[t], allow_two_threads && ndx >= 48);
+  riccati_.linear(i, d, dt, Vxp_[t + 1], Qx_[t], Qu_[t]);
   Vx_[t] = Qx_[t];
+  const bool clamped = nu > 0 && options_.box && m.has_control_bounds();
   if (nu > 0) {
+    auto Qux = riccati_.Qux(nu, ndx);
+    auto Quu = riccati_.Quu(nu);
     Quu.diagonal().array() += reg_;
-    const auto& m = *models[std::size_t(t)];
-    if (options_.box && m.has_control_bounds()) {
+    if (clamped) {
       // Δu = argmin ½ ΔuᵀQuu Δu + QuᵀΔu  s.t.  lb − u ≤ Δu ≤ ub − u  (projected Newton), k = −Δu;
       // K = H_ff⁻¹ Qux on the free rows, 0 on the clamped ones (Crocoddyl's sign: δu = −k − K δx)
       k_[t].setZero();
       du_lb_[t] = m.u_lb() - us_[t];
       du_ub_[t] = m.u_ub() - us_[t];
-      BoxQP& qp = qp_[std::size_t(t)];
+      BoxQP& qp = qp_[i];
       if (!qp.solve(Quu, Qu_[t], du_lb_[t], du_ub_[t], k_[t])) return false;
       k_[t] = -k_[t];
       qp.feedback(Qux, K_[t]);
       // stop: projected gradient at the current controls (bounds that Qu pushes against drop out)
-      for (int i = 0; i < nu; ++i) {
-        const bool pushed = (du_lb_[t][i] >= 0. && Qu_[t][i] > 0.) || (du_ub_[t][i] <= 0. && Qu_[t][i] < 0.);
-        if (!pushed) stop_ += Qu_[t][i] * Qu_[t][i];
+      for (int j = 0; j < nu; ++j) {
+        const bool pushed = (du_lb_[t][j] >= 0. && Qu_[t][j] > 0.) || (du_ub_[t][j] <= 0. && Qu_[t][j] < 0.);
+        if (!pushed) stop_ += Qu_[t][j] * Qu_[t][j];
       }
-      // general value update for the step δu = −k − K δx:
-      //   Vx = Qx + Kᵀ (Quu k − Qu) − Quxᵀ k,  Vxx = Qxx + Kᵀ (Quu K − Qux) − Quxᵀ K
+      // general value update for the step δu = −k − K δx: Vx = Qx + Kᵀ (Quu k − Qu) − Quxᵀ k (Vxx in
+      // valueHessian)
       du_[t].noalias() = Quu * k_[t];
       du_[t] -= Qu_[t];
       Vx_[t].noalias() += K_[t].transpose() * du_[t];
       Vx_[t].noalias() -= Qux.transpose() * k_[t];
-      auto QuuK_Qux = riccati_.FuTVxx.topLeftCorner(nu, ndx);  // FuᵀVxx' is no longer needed
-      QuuK_Qux.noalias() = Quu * K_[t];
-      QuuK_Qux -= Qux;
-      add_symmetric_product(Vxx_[t], K_[t].transpose(), QuuK_Qux);
-      add_symmetric_product(Vxx_[t], Qux.transpose(), -K_[t]);
     } else {
-      if (!cholesky_lower_in_place(Quu)) return false;  // in place: L in the lower triangle
-      // k = Quu⁻¹ Qu, K = Quu⁻¹ Qux (Crocoddyl's sign: δu = −k − K δx);  Vx = Qx − Quxᵀ k,
-      // Vxx = Qxx − Quxᵀ K. Quu⁻¹ = L⁻ᵀ L⁻¹: one small inverse and plain products cost less than the
-      // triangular solves with ndx + 1 right-hand sides.
-      auto QuuInv = riccati_.QuuInv.topLeftCorner(nu, nu);
-      inverse_from_cholesky(Quu, riccati_.Linv.topLeftCorner(nu, nu), QuuInv);
-      k_[t].noalias() = QuuInv * Qu_[t];
-      K_[t].noalias() = QuuInv * Qux;
+      if (!riccati_.gains(nu, ndx, riccati_.QuuInv(nu), K_[t])) return false;
+      k_[t].noalias() = riccati_.QuuInv(nu) * Qu_[t];
       stop_ += Qu_[t].squaredNorm();
       Vx_[t].noalias() -= Qux.transpose() * k_[t];
-      add_symmetric_product(Vxx_[t], Qux.transpose(), -K_[t]);
     }
   }
-  mirror_lower(Vxx_[t]);
+  riccati_.valueHessian(nu, ndx, K_[t], Vxx_[t], clamped);
   Vxx_[t].diagonal().array() += reg_;
   return all_finite(Vx_[t]) && all_finite(Vxx_[t]);
 }
@@ -448,20 +246,14 @@ void SolverDDP::expectedImprovement() {
   const auto& datas = problem_->running_datas();
   const auto& dT = *problem_->terminal_data();
   d1_ = d2_ = 0.;
-  dx_[0] = fs_[0];
-  for (std::size_t t = 0; t < T; ++t) {
+  linear_rollout(riccati_, *problem_, use_structure, fs_, K_, k_, dx_, du_, [&](std::size_t t) {
     const ActionData& d = *datas[t];
-    du_[t] = -k_[t];
-    du_[t].noalias() -= K_[t] * dx_[t];
-    dx_[t + 1] = fs_[t + 1];
-    dx_[t + 1].noalias() += d.Fx * dx_[t];
-    dx_[t + 1].noalias() += d.Fu * du_[t];
     Vxp_[t].noalias() = d.Lxx * dx_[t];  // scratch: ℓxx δx + 2 ℓxu δu
     Vxp_[t].noalias() += 2. * d.Lxu * du_[t];
     du_lb_[t].noalias() = d.Luu * du_[t];  // scratch: ℓuu δu
     d1_ += d.Lx.dot(dx_[t]) + d.Lu.dot(du_[t]);
     d2_ += dx_[t].dot(Vxp_[t]) + du_[t].dot(du_lb_[t]);
-  }
+  });
   Vxp_[T].noalias() = dT.Lxx * dx_[T];
   d1_ += dT.Lx.dot(dx_[T]);
   d2_ += dx_[T].dot(Vxp_[T]);

@@ -52,6 +52,7 @@ class SolverCSQP : public Solver {
   bool per_term_rho = true;  // residual balancing term by term (else one ρ for all rows, as OSQP)
   double adaptive_rho_tolerance = 5.;
   std::vector<double> alphas;  // line-search step lengths in (0, 1]
+  bool use_structure = true;   // Euler nodes of (q, v) states: structured Riccati products (riccati.hpp)
   int infeasibility_window = 20;  // unconverged QPs in a row without progress on the violation: `infeasible`
 
  protected:
@@ -82,9 +83,10 @@ class SolverCSQP : public Solver {
 
   std::vector<VectorXd> c_, z_, z_prev_, y_, rho_vec_, row_scale_, term_rho_, w_, Cd_;
   std::vector<MatrixXd> Cx_, Cu_;
-  std::vector<VectorXd> dx_, du_, dxk_, duk_, Vx_, lambda_, gx_, gu_, xs_try_, us_try_, gap_try_;
-  std::vector<MatrixXd> Vxx_, Quu_;  // Quu_ holds its Cholesky factor (lower triangle)
-  MatrixXd FxTVxx_, FuTVxx_, Qxx_, Qux_, CtR_;
+  std::vector<VectorXd> dx_, du_, dxk_, duk_, Vx_, Vf_, lambda_, gx_, gu_, xs_try_, us_try_, gap_try_;
+  std::vector<MatrixXd> Vxx_, Quu_;  // Quu_ holds Quu⁻¹ of the last factorization; Vf_ = Vxx f̄ (per node)
+  Riccati riccati_;  // the LQ step shared with the DDP family (riccati.hpp)
+  MatrixXd CtR_;
   VectorXd v_, Qx_, Qu_, rowbuf_;
   std::vector<std::pair<double, double>> filter_;  // (cost, infeasibility) pairs a trial must beat
   double theta_min_ = 0.;  // below this infeasibility, steps that decrease the cost are taken

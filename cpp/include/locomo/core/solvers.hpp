@@ -18,6 +18,7 @@
 
 #include "locomo/core/parallel.hpp"
 #include "locomo/core/problem.hpp"
+#include "locomo/core/riccati.hpp"
 
 namespace locomo {
 
@@ -202,7 +203,7 @@ class SolverDDP : public Solver {
   const DDPOptions& options() const { return options_; }
 
   std::vector<double> alphas;  // line-search step lengths in (0, 1], 1, ½, …, 2⁻⁹
-  bool use_structure = true;   // Euler nodes of (q, v) states: structured Riccati products (eulerQFunction)
+  bool use_structure = true;   // Euler nodes of (q, v) states: structured Riccati products (riccati.hpp)
   bool stop_rejected_trials = true;  // nonnegative node costs: a trial stops once its cost so far rules it out
   double th_acceptstep = 0.1, th_acceptnegstep = 2., th_stepdec = 0.5, th_stepinc = 0.01, th_grad = 1e-12;
 
@@ -239,18 +240,8 @@ class SolverDDP : public Solver {
   DDPOptions options_;
   std::vector<VectorXd> xs_try_, us_try_, Vx_, Qx_, Qu_, dx_, du_, du_lb_, du_ub_, Vxp_;
   std::vector<MatrixXd> Vxx_;
-  struct RiccatiWorkspace {  // Q-function blocks of the node being processed (largest node size)
-    MatrixXd FxTVxx, FuTVxx, Qux, Quu;
-    MatrixXd Linv, QuuInv;           // L⁻¹ with Quu = L Lᵀ, and Quu⁻¹
-    MatrixXd VB, BtW, BtVB, BtVBAu;  // Euler nodes of (q, v) states, see eulerQFunction
-    VectorXd BtVxp;
-  } riccati_;
-  /// Qx, Qu, Qxx (lower triangle, into Vxx_[t]), Qux, Quu from the dense Fx, Fu.
-  void denseQFunction(std::size_t t, const ActionData& d, bool two_threads);
-  /// The same for a symplectic-Euler node of a split (q, v) state, through the structure of its Fx, Fu.
-  void eulerQFunction(std::size_t t, const ActionData& d, double dt, int dense_block, bool two_threads);
+  Riccati riccati_;  // the LQ step of one node (Q-function, gains, value update) and the linear rollout
   std::vector<BoxQP> qp_;
-  std::vector<double> euler_dt_;  // per node: dt of a symplectic-Euler node of a (q, v) state, else 0
   VectorXd xnext_;
   double d1_ = 0., d2_ = 0., cost_try_ = 0.;
   bool data_current_ = false;  // problem datas hold calc at (xs_, us_)

@@ -1,0 +1,50 @@
+"""The LQ backward step and linear rollout shared by the DDP family and SolverCSQP (core/riccati.hpp): its
+structured symplectic-Euler products (Fx = E + B A) give the dense ones' results in both solvers."""
+import numpy as np
+import pytest
+
+import locomo
+from locomo import scenarios
+
+
+def close(xs, ys, tol):
+    return all(x.size == 0 or np.abs(x - y).max() <= tol * max(1.0, np.abs(y).max()) for x, y in zip(xs, ys))
+
+
+@pytest.mark.parametrize("name", ["anymal_trot", "talos_legs_walk"])
+def test_structured_rollout_gives_the_dense_expected_improvement(name):
+    """The linear rollout δx' = Fx δx + Fu δu + f̄' through the structure gives the dense rollout's
+    expected improvement d1, d2 (from an infeasible warm start: the gaps enter the rollout)."""
+    def solve(structured):
+        sc = scenarios.build(name, knots=6)
+        nv = sc.problem.running_models[0].state.nv
+        xs = [x.copy() for x in sc.init_xs]
+        for t, x in enumerate(xs[1:]):  # gaps: velocities off the rollout's
+            x[-nv:] += 0.01 * np.sin(np.arange(nv) + t)
+        solver = locomo.SolverFDDP(sc.problem)
+        solver.use_structure = structured
+        solver.solve(xs, sc.init_us, 0)
+        return solver
+
+    a, b = solve(True), solve(False)
+    assert not a.is_feasible and max(np.abs(f).max() for f in a.fs) > 1e-5
+    assert abs(a.d1) > 1.0 and a.d1 == pytest.approx(b.d1, rel=1e-9)
+    assert a.d2 == pytest.approx(b.d2, rel=1e-9)
+
+
+@pytest.mark.parametrize("name", ["anymal_trot", "talos_legs_walk"])
+def test_csqp_structured_riccati_equals_dense(name):
+    """SolverCSQP's factorization (the shared Q-function plus σ I + Cᵀ diag(ρ) C) and its back-substitutions
+    (the shared linear terms plus −σ dᵏ + Cᵀ w) give the same iterates with and without the structure, on
+    the hard-constrained gaits (torque limits, friction cones, CoP, joint limits)."""
+    def solve(structured):
+        sc = scenarios.build(name, constrained=True, knots=6)
+        solver = locomo.SolverCSQP(sc.problem)
+        solver.use_structure = structured
+        solver.solve(sc.init_xs, sc.init_us, 3)
+        return solver
+
+    a, b = solve(True), solve(False)
+    assert a.iter == b.iter == 3 and a.qp_iterations_total > 3
+    assert a.cost == pytest.approx(b.cost, rel=1e-7)
+    assert close(a.xs, b.xs, 1e-6) and close(a.us, b.us, 1e-6)
