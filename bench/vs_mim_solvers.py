@@ -15,7 +15,8 @@ defaults; mim-solvers' defaults are 1e-4, too loose for a 1e-6 KKT), at most 100
 QP. Reported per problem and thread count: SQP iterations, time to solution (best of the repeats, the
 two alternating), final costs and their relative difference, each solution's largest constraint
 violation and dynamics gap evaluated in locomo's problem, each solver's own KKT residual (mim-solvers'
-includes the L1 norm of the violation), and the time ratio locomo/mim. A solver that stops short of
+is absolute and includes the L1 norm of the violation; locomo's stop is on its relative one, the residual
+over the size of its terms, SolverCSQP.kkt / kkt_scale), and the time ratio locomo/mim. A solver that stops short of
 KKT ≤ 1e-6 (mim-solvers always does here: its residual stalls at 1e-5–1e-3 while the iterate sits at
 the optimum; hence only --mim-max-iter iterations for it) is timed to the optimum instead (marked "*"):
 the fewest iterations whose iterate has the converged cost within 1e-6 relative with violation and
@@ -52,6 +53,7 @@ from locomo.scenarios import legged  # noqa: E402
 
 PROBLEMS = "anymal_trot,anymal_jump,talos_legs_walk"
 TOL = 1e-6
+ABSOLUTE_KKT = False
 
 
 def import_mim_solvers():
@@ -256,6 +258,8 @@ def make_locomo(problem):
     solver = locomo.SolverCSQP(problem)
     solver.termination_tolerance = TOL
     solver.th_primal = TOL
+    if hasattr(solver, "relative_kkt"):  # KKT ≤ 1e-6 relative to the size of its terms (--absolute-kkt: absolute)
+        solver.relative_kkt = not ABSOLUTE_KKT
     return solver
 
 
@@ -343,7 +347,7 @@ def compare(crocoddyl, mim_solvers, name, threads, repeats, knots, max_iter, mim
         "l_status": ls.status, "l_converged": l_converged, "m_converged": m_converged,
         "l_cost": l_cost, "m_cost": m_cost, "rel_cost": abs(l_cost - m_cost) / max(abs(m_cost), 1e-12),
         "l_viol": max(l_viol, l_gap), "m_viol": max(m_viol, m_gap),
-        "l_kkt": ls.kkt, "m_kkt": ms.KKT,
+        "l_kkt": ls.kkt, "l_kkt_rel": ls.kkt / getattr(ls, "kkt_scale", 1.0), "m_kkt": ms.KKT,
         "l_full_s": tl, "m_full_s": tm,
         "l_reach": l_reach, "l_reach_s": l_reach_s, "m_reach": m_reach, "m_reach_s": m_reach_s,
         "state_diff": max(np.abs(state.diff(np.asarray(a), np.asarray(b))).max() for a, b in zip(ls.xs, ms.xs)),
@@ -399,7 +403,10 @@ def main():
     ap.add_argument("--mim-max-iter", type=int, default=20,
                     help="mim-solvers reaches the optimum in ~10 iterations, then its KKT residual stalls")
     ap.add_argument("--skip-fddp", action="store_true")
+    ap.add_argument("--absolute-kkt", action="store_true", help="locomo stops on its absolute KKT residual")
     args = ap.parse_args()
+    global ABSOLUTE_KKT
+    ABSOLUTE_KKT = args.absolute_kkt
     crocoddyl = import_crocoddyl()
     mim_solvers = import_mim_solvers()
     if mim_solvers is None:
@@ -424,16 +431,18 @@ def main():
     print(f"SolverCSQP, locomo vs mim-solvers 0.3.0 — {datetime.date.today()}, {machine()}; best of "
           f"{args.repeats}{knots}; load average (1 min) {min(loads)}–{max(loads)}\n")
     print("| problem | thr | nodes | rows | SQP iters (locomo / mim) | cost locomo | cost mim | rel. diff | "
-          "max viol. (locomo / mim) | KKT (locomo / mim) | time to solution s (locomo / mim) | ratio | "
+          "max viol. (locomo / mim) | KKT (locomo abs., rel. / mim) | time to solution s (locomo / mim) | ratio | "
           "time to the optimum s (iters) (locomo / mim) | ratio |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         print(f"| {r['problem']} | {r['threads']} | {r['nodes']} | {r['rows']} | {r['l_iter']} / {r['m_iter']} | "
               f"{r['l_cost']:.6f} | {r['m_cost']:.6f} | {r['rel_cost']:.1e} | "
-              f"{r['l_viol']:.1e} / {r['m_viol']:.1e} | {r['l_kkt']:.1e} / {r['m_kkt']:.1e} | "
+              f"{r['l_viol']:.1e} / {r['m_viol']:.1e} | {r['l_kkt']:.1e}, {r['l_kkt_rel']:.1e} / {r['m_kkt']:.1e} | "
               f"{fmt_time(r['l_s'], r['l_marked'])} / {fmt_time(r['m_s'], r['m_marked'])} | {r['ratio']:.2f} | "
               f"{fmt_reach(r['l_reach'], r['l_reach_s'])} / {fmt_reach(r['m_reach'], r['m_reach_s'])} | "
               f"{r['ratio_reach']:.2f} |")
+    print("\nlocomo stops on its relative KKT residual (kkt / kkt_scale ≤ 1e-6: the residual against the size "
+          "of its terms, OSQP's criterion); mim-solvers' KKT is absolute and includes the L1 violation.")
     print("\n* no convergence to KKT ≤ 1e-6 within the iterations: the time to the optimum instead (the fewest "
           "iterations whose iterate is within 1e-6 of the converged cost with violation and gaps ≤ 1e-6).")
     for r in rows:

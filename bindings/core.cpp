@@ -561,6 +561,10 @@ void bind_core(nb::module_& m) {
                                  "control bounds (Jordana et al. 2023, mim-solvers' CSQP)")
       .def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a)
       .def_prop_ro("kkt", &SolverCSQP::kkt, "KKT residual (∞-norm of the Lagrangian's gradient)")
+      .def_prop_ro("kkt_scale", &SolverCSQP::kkt_scale,
+                   "size of the residual's terms, max(1, ‖ℓx‖∞, ‖ℓu‖∞, ‖Fᵀλ'‖∞, ‖λ‖∞, ‖Cᵀy‖∞)")
+      .def_rw("relative_kkt", &SolverCSQP::relative_kkt,
+              "stop on kkt ≤ termination_tolerance · kkt_scale (OSQP's relative criterion), else on kkt alone")
       .def_prop_ro("primal_infeasibility", &SolverCSQP::primal_infeasibility, "max(‖gaps‖∞, ‖violation‖∞)")
       .def_prop_ro("constraint_violation", &SolverCSQP::constraint_violation)
       .def_prop_ro("qp_iterations", &SolverCSQP::qp_iterations, "ADMM iterations of the last QP")

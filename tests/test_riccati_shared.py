@@ -41,10 +41,13 @@ def test_csqp_structured_riccati_equals_dense(name):
         sc = scenarios.build(name, constrained=True, knots=6)
         solver = locomo.SolverCSQP(sc.problem)
         solver.use_structure = structured
-        solver.solve(sc.init_xs, sc.init_us, 3)
+        solver.solve(sc.init_xs, sc.init_us, 1)
         return solver
 
+    # one SQP step: its QP runs tens of ADMM iterations, each a back-substitution through the shared
+    # linear terms and rollout (later QPs stop where rounding decides, docs/performance.md)
     a, b = solve(True), solve(False)
-    assert a.iter == b.iter == 3 and a.qp_iterations_total > 3
-    assert a.cost == pytest.approx(b.cost, rel=1e-7)
-    assert close(a.xs, b.xs, 1e-6) and close(a.us, b.us, 1e-6)
+    assert a.iter == b.iter == 1 and a.qp_iterations_total == b.qp_iterations_total > 10
+    assert a.cost == pytest.approx(b.cost, rel=1e-9)
+    assert close(a.xs, b.xs, 1e-8) and close(a.us, b.us, 1e-8)
+    assert close(a.lambdas, b.lambdas, 1e-7) and close(a.constraint_multipliers, b.constraint_multipliers, 1e-7)

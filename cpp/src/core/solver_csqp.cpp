@@ -191,24 +191,38 @@ void SolverCSQP::setRho(double rho) {
 void SolverCSQP::computeKKT() {
   const std::size_t T = problem_->T();
   const auto& datas = problem_->running_datas();
+  // the residual and the size of its terms (OSQP's relative dual residual, Stellato et al. 2020 §3.4:
+  // ‖Px + q + Aᵀy‖∞ against max(‖Px‖∞, ‖q‖∞, ‖Aᵀy‖∞)); the largest term bounds the rounding error of
+  // the sum and of the QP solution it comes from
   kkt_ = 0.;
+  kkt_scale_ = 1.;
+  auto scale = [&](const auto& v) {
+    if (v.size()) kkt_scale_ = std::max(kkt_scale_, v.template lpNorm<Eigen::Infinity>());
+  };
   for (std::size_t t = 0; t < T; ++t) {
     const ActionData& d = *datas[t];
     // ∇ₓL = ℓx + Fxᵀ λ_{t+1} − λ_t + Cxᵀ y_t,  ∇ᵤL = ℓu + Fuᵀ λ_{t+1} + Cuᵀ y_t
     auto gx = Qx_.head(d.Lx.size());
-    gx = d.Lx - lambda_[t];
-    gx.noalias() += d.Fx.transpose() * lambda_[t + 1];
-    gx.noalias() += Cx_[t].transpose() * y_[t];
+    auto Cty = gx_[t].head(d.Lx.size());  // scratch
+    gx.noalias() = d.Fx.transpose() * lambda_[t + 1];
+    Cty.noalias() = Cx_[t].transpose() * y_[t];
+    scale(gx), scale(Cty), scale(d.Lx), scale(lambda_[t]);
+    gx += d.Lx - lambda_[t] + Cty;
     auto gu = Qu_.head(d.Lu.size());
-    gu = d.Lu;
-    gu.noalias() += d.Fu.transpose() * lambda_[t + 1];
-    gu.noalias() += Cu_[t].transpose() * y_[t];
+    if (gu.size()) {
+      auto Ctyu = gu_[t].head(d.Lu.size());
+      gu.noalias() = d.Fu.transpose() * lambda_[t + 1];
+      Ctyu.noalias() = Cu_[t].transpose() * y_[t];
+      scale(gu), scale(Ctyu), scale(d.Lu);
+      gu += d.Lu + Ctyu;
+    }
     kkt_ = std::max({kkt_, gx.lpNorm<Eigen::Infinity>(), gu.size() ? gu.lpNorm<Eigen::Infinity>() : 0.});
   }
   const ActionData& dT = *problem_->terminal_data();
   auto gx = Qx_.head(dT.Lx.size());
-  gx = dT.Lx - lambda_[T];
-  gx.noalias() += Cx_[T].transpose() * y_[T];
+  gx.noalias() = Cx_[T].transpose() * y_[T];
+  scale(gx), scale(dT.Lx), scale(lambda_[T]);
+  gx += dT.Lx - lambda_[T];
   kkt_ = std::max(kkt_, gx.lpNorm<Eigen::Infinity>());
   violation_ = 0.;
   infeasibility_l1_ = 0.;
@@ -319,9 +333,12 @@ bool SolverCSQP::balanceRho(double tolerance) {
     const int nc = model.nc(), m = rows(t);
     auto balance = [&](int row, int n) {
       const auto r = (c_[t] + Cd_[t] - z_[t]).segment(row, n);
-      const double prim = r.lpNorm<Eigen::Infinity>() /
-                          std::max({(c_[t] + Cd_[t]).segment(row, n).lpNorm<Eigen::Infinity>(),
-                                    z_[t].segment(row, n).lpNorm<Eigen::Infinity>(), tiny});
+      // each residual against its own stopping threshold (ε_abs + ε_rel · its terms' size): with ε_abs
+      // small that is OSQP's normalization; with ε_rel = 0 the residuals reach their tolerances together
+      // (Wohlberg 2017, residual balancing consistent with the stopping criterion)
+      const double prim_size = std::max((c_[t] + Cd_[t]).segment(row, n).lpNorm<Eigen::Infinity>(),
+                                        z_[t].segment(row, n).lpNorm<Eigen::Infinity>());
+      const double prim = r.lpNorm<Eigen::Infinity>() / std::max(qp_eps_abs_prim_ + qp_eps_rel_ * prim_size, tiny);
       auto g = gx_[t].head(Cx_[t].cols());
       auto h = t < T ? gu_[t].head(Cu_[t].cols()) : gu_[0].head(0);
       auto dz = rowbuf_.head(n);
@@ -339,7 +356,8 @@ bool SolverCSQP::balanceRho(double tolerance) {
         scale = std::max(scale, h.lpNorm<Eigen::Infinity>());
       }
       if (prim <= 0. && dual <= 0.) return;
-      const double ratio = std::sqrt(std::max(prim, tiny) / std::max(dual / std::max(scale, tiny), tiny));
+      dual /= std::max(qp_eps_abs_dual_ + qp_eps_rel_ * scale, tiny);
+      const double ratio = std::sqrt(std::max(prim, tiny) / std::max(dual, tiny));
       if (ratio > tolerance || ratio < 1. / tolerance) {
         // a bounded change per update, and a bounded spread around the global ρ: an unbalanced term
         // must not make the QP ill-conditioned
@@ -361,10 +379,13 @@ bool SolverCSQP::solveQP() {
   const std::size_t T = problem_->T();
   setRho(rho_);  // this linearization's row scales
   // inexact SQP: far from the solution a rough QP does (its multipliers warm-start the next one); the
-  // tolerances tighten with the KKT residual and infeasibility, down to a tenth of the SQP's own
+  // tolerances tighten with the KKT residual and infeasibility, down to a tenth of the SQP's own (the dual
+  // one in the units of the KKT stop: times its scale). The primal one is also at most a tenth of the
+  // iterate's infeasibility (a forcing term η = 0.1 on that residual, as inexact Newton methods bound
+  // the linear solve's residual, Dembo, Eisenstat & Steihaug 1982): every QP reduces the violation.
   const double progress = std::min(1e-3, 1e-3 * std::max(kkt_, primal_));
-  qp_eps_abs_prim_ = std::max(std::min(eps_abs, 0.1 * th_primal), progress);
-  qp_eps_abs_dual_ = std::max(std::min(eps_abs, 0.1 * termination_tolerance), progress);
+  qp_eps_abs_prim_ = std::max(std::min(eps_abs, 0.1 * th_primal), std::min(progress, 0.1 * primal_));
+  qp_eps_abs_dual_ = std::max(std::min(eps_abs, 0.1 * termination_tolerance) * stationarityScale(), progress);
   qp_eps_rel_ = eps_rel;
   long total_rows = 0;
   for (std::size_t t = 0; t <= T; ++t) {
@@ -577,7 +598,7 @@ bool SolverCSQP::solveImpl(const std::vector<VectorXd>& init_xs, const std::vect
     computeKKT();
     stop_ = kkt_;
     notifyIteration();
-    if (kkt_ <= termination_tolerance && primal_ <= th_primal) {
+    if (kkt_ <= termination_tolerance * stationarityScale() && primal_ <= th_primal) {
       finish(SolverStatus::converged, "KKT residual and primal infeasibility below their tolerances");
       return true;
     }

@@ -27,6 +27,8 @@ class SolverCSQP : public Solver {
 
   /// KKT residual: max over nodes of ‖∇ₓL‖∞, ‖∇ᵤL‖∞ (the Lagrangian's gradient) at the current iterate.
   double kkt() const { return kkt_; }
+  /// The size of the residual's terms: max(1, ‖ℓx‖∞, ‖ℓu‖∞, ‖Fᵀλ'‖∞, ‖λ‖∞, ‖Cᵀy‖∞) over the nodes.
+  double kkt_scale() const { return kkt_scale_; }
   /// max(‖gaps‖∞, ‖r − Π_S(r)‖∞ over every constraint and control bound).
   double primal_infeasibility() const { return primal_; }
   double constraint_violation() const { return violation_; }
@@ -42,7 +44,10 @@ class SolverCSQP : public Solver {
   const std::vector<VectorXd>& constraint_multipliers() const { return y_; }
   const std::vector<VectorXd>& lambdas() const { return lambda_; }
 
-  double termination_tolerance = 1e-6;  // on the KKT residual
+  double termination_tolerance = 1e-6;  // on the KKT residual (relative to kkt_scale if relative_kkt)
+  /// Stop on kkt ≤ termination_tolerance · kkt_scale (OSQP's relative dual residual, Stellato et al. 2020
+  /// §3.4), the ADMM's dual tolerance scaled alike; false: on the absolute residual.
+  bool relative_kkt = false;
   double th_primal = 1e-6;              // on the primal infeasibility
   int max_qp_iter = 1000;
   double eps_abs = 1e-7, eps_rel = 0.;  // ADMM stopping (OSQP's ε_abs, ε_rel), at most a tenth of the tolerances
@@ -90,7 +95,8 @@ class SolverCSQP : public Solver {
   VectorXd v_, Qx_, Qu_, rowbuf_;
   std::vector<std::pair<double, double>> filter_;  // (cost, infeasibility) pairs a trial must beat
   double theta_min_ = 0.;  // below this infeasibility, steps that decrease the cost are taken
-  double kkt_ = 0., primal_ = 0., violation_ = 0., rho_ = 0.1, infeasibility_l1_ = 0.;
+  double stationarityScale() const { return relative_kkt ? kkt_scale_ : 1.; }
+  double kkt_ = 0., kkt_scale_ = 1., primal_ = 0., violation_ = 0., rho_ = 0.1, infeasibility_l1_ = 0.;
   int qp_iter_ = 0;
   long qp_iter_total_ = 0;
   double r_prim_ = 0., r_dual_ = 0., qp_eps_abs_prim_ = 0., qp_eps_abs_dual_ = 0., qp_eps_rel_ = 0.;
