@@ -563,6 +563,10 @@ void bind_core(nb::module_& m) {
                                  "control bounds (Jordana et al. 2023, mim-solvers' CSQP)")
       .def(nb::init<std::shared_ptr<ShootingProblem>>(), "problem"_a)
       .def_prop_ro("kkt", &SolverCSQP::kkt, "KKT residual (∞-norm of the Lagrangian's gradient)")
+      .def_prop_ro("kkt_scale", &SolverCSQP::kkt_scale,
+                   "size of the residual's terms, max(1, ‖ℓx‖∞, ‖ℓu‖∞, ‖Fᵀλ'‖∞, ‖λ‖∞, ‖Cᵀy‖∞)")
+      .def_rw("relative_kkt", &SolverCSQP::relative_kkt,
+              "stop on kkt ≤ termination_tolerance · kkt_scale (OSQP's relative criterion), else on kkt alone")
       .def_prop_ro("primal_infeasibility", &SolverCSQP::primal_infeasibility, "max(‖gaps‖∞, ‖violation‖∞)")
       .def_prop_ro("constraint_violation", &SolverCSQP::constraint_violation)
       .def_prop_ro("qp_iterations", &SolverCSQP::qp_iterations, "ADMM iterations of the last QP")
@@ -587,5 +591,7 @@ void bind_core(nb::module_& m) {
       .def_rw("per_term_rho", &SolverCSQP::per_term_rho)
       .def_rw("adaptive_rho_tolerance", &SolverCSQP::adaptive_rho_tolerance)
       .def_rw("alphas", &SolverCSQP::alphas)
+      .def_rw("use_structure", &SolverCSQP::use_structure,
+              "structured Riccati products for Euler nodes of (q, v) states (same result, fewer flops)")
       .def_rw("infeasibility_window", &SolverCSQP::infeasibility_window);
 }
