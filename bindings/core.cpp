@@ -382,11 +382,14 @@ void bind_core(nb::module_& m) {
   nb::class_<IntegratedActionModelEuler, IntegratedActionModel>(m, "IntegratedActionModelEuler")
       .def(nb::init<std::shared_ptr<DifferentialActionModel>, double>(), "differential"_a, "dt"_a);
   nb::class_<IntegratedActionModelRK4, IntegratedActionModel>(m, "IntegratedActionModelRK4")
-      .def(nb::init<std::shared_ptr<DifferentialActionModel>, double>(), "differential"_a, "dt"_a);
+      .def(nb::init<std::shared_ptr<DifferentialActionModel>, double, int>(), "differential"_a, "dt"_a,
+           "steps"_a = 1, "`steps` RK4 steps of dt / steps per node, the control held over the node.")
+      .def_prop_ro("steps", &IntegratedActionModelRK4::steps);
   nb::class_<IntegratedActionDataEuler, ActionData>(m, "IntegratedActionDataEuler")
       .def_ro("differential", &IntegratedActionDataEuler::differential);
   nb::class_<IntegratedActionDataRK4, ActionData>(m, "IntegratedActionDataRK4")
-      .def_prop_ro("differential", [](const IntegratedActionDataRK4& d) { return d.stage[0]; });
+      .def_prop_ro("differential", [](const IntegratedActionDataRK4& d) { return d.stage[0]; },
+                   "The first stage's data (of the last step, with steps > 1).");
 
   // ------------------------------------------------------------ problem
   nb::class_<ShootingProblem>(m, "ShootingProblem")

@@ -39,6 +39,8 @@ def action_models():
         "rk4-cartpole": locomo.IntegratedActionModelRK4(cartpole(), 0.05),
         "euler-rich-costs": locomo.IntegratedActionModelEuler(rich_costs_model(), 0.05),
         "rk4-rich-costs": locomo.IntegratedActionModelRK4(rich_costs_model(), 0.05),
+        "rk4-3-steps-cartpole": locomo.IntegratedActionModelRK4(cartpole(), 0.05, 3),
+        "rk4-3-steps-rich-costs": locomo.IntegratedActionModelRK4(rich_costs_model(), 0.05, 3),
     }
 
 

@@ -84,7 +84,8 @@ def test_free_dynamics_derivatives(name):
         x, u = state.rand(), np.random.randn(actuation.nu)
         errors = fd.check_differential(model, x, u)
         assert max(errors.values()) < FD_TOL, errors
-        for integrated in (locomo.IntegratedActionModelEuler(model, 1e-2), locomo.IntegratedActionModelRK4(model, 1e-2)):
+        for integrated in (locomo.IntegratedActionModelEuler(model, 1e-2), locomo.IntegratedActionModelRK4(model, 1e-2),
+                           locomo.IntegratedActionModelRK4(model, 1e-2, 2)):
             errors = fd.check_action(integrated, x, u)
             assert max(errors.values()) < FD_TOL, errors
 
@@ -109,7 +110,8 @@ def test_contact_dynamics_derivatives(name, gains, inactive, frame):
     assert max(errors.values()) < FD_TOL, errors
     ex, eu = check_forces(model, state, x, u)
     assert ex < FD_TOL and eu < FD_TOL, (ex, eu)
-    for integrated in (locomo.IntegratedActionModelEuler(model, 1e-2), locomo.IntegratedActionModelRK4(model, 1e-2)):
+    for integrated in (locomo.IntegratedActionModelEuler(model, 1e-2), locomo.IntegratedActionModelRK4(model, 1e-2),
+                       locomo.IntegratedActionModelRK4(model, 1e-2, 2)):
         errors = fd.check_action(integrated, x, u)
         assert max(errors.values()) < FD_TOL, (type(integrated).__name__, errors)
 
@@ -570,6 +572,68 @@ def test_free_fall_conserves_centroidal_angular_momentum():
     h = momentum(x)
     assert np.abs(h.angular - h0.angular).max() < 1e-6 * max(1.0, np.abs(h0.angular).max())
     np.testing.assert_allclose(h.linear - h0.linear, robot.mass * pmodel.gravity.linear * 0.2, atol=1e-6)
+
+
+def test_rk4_steps_compose_single_steps():
+    """IntegratedActionModelRK4(dam, dt, 3) is three RK4 steps of dt/3 with the control held: its next
+    state and cost equal three single-step nodes', and its derivatives their chain rule (Fx = F₃F₂F₁,
+    Gauss–Newton Hessians through ∂sⱼ/∂(x, u)), computed here from the single-step nodes."""
+    robot, state, actuation = load("talos")
+    dam = locomo.DifferentialActionModelFreeFwdDynamics(state, actuation, costs_for(state, actuation.nu))
+    stepped, single = locomo.IntegratedActionModelRK4(dam, 0.03, 3), locomo.IntegratedActionModelRK4(dam, 0.01)
+    assert stepped.steps == 3 and single.steps == 1 and stepped.dt == 0.03
+    rng = np.random.default_rng(4)
+    x, u = state.rand(seed=4), rng.standard_normal(actuation.nu)
+    data = stepped.createData()
+    stepped.calc(data, x, u)
+    stepped.calcDiff(data, x, u)
+    ndx, nu = state.ndx, actuation.nu
+    Sx, Su = np.eye(ndx), np.zeros((ndx, nu))
+    cost, Lx, Lu = 0.0, np.zeros(ndx), np.zeros(nu)
+    Lxx, Lxu, Luu = np.zeros((ndx, ndx)), np.zeros((ndx, nu)), np.zeros((nu, nu))
+    s = x
+    for _ in range(3):
+        d = single.createData()
+        single.calc(d, s, u)
+        single.calcDiff(d, s, u)
+        cost += d.cost
+        Lx += Sx.T @ d.Lx
+        Lu += Su.T @ d.Lx + d.Lu
+        Lxx += Sx.T @ d.Lxx @ Sx
+        Lxu += Sx.T @ (d.Lxx @ Su + d.Lxu)
+        Luu += Su.T @ d.Lxx @ Su + Su.T @ d.Lxu + d.Lxu.T @ Su + d.Luu
+        Sx, Su = d.Fx @ Sx, d.Fx @ Su + d.Fu
+        s = d.xnext.copy()
+    assert np.abs(state.diff(s, data.xnext)).max() < 1e-12
+    assert abs(data.cost - cost) <= 1e-12 * abs(cost)
+    for name, ref in [("Fx", Sx), ("Fu", Su), ("Lx", Lx), ("Lu", Lu), ("Lxx", Lxx), ("Lxu", Lxu), ("Luu", Luu)]:
+        assert fd.rel_err(getattr(data, name), ref) < 1e-10, name
+    with pytest.raises(ValueError, match="steps"):
+        locomo.IntegratedActionModelRK4(dam, 0.03, 0)
+
+
+def test_rk4_steps_conserve_momentum_in_free_fall():
+    """Free fall from a fast random state, nodes of 0.05 s: the angular momentum about the CoM drifts
+    by the integrator's error alone, O(h⁴): four steps per node cut it by ≥ 100 (4⁴ = 256 in theory)."""
+    robot, state, actuation = load("anymal")
+    pmodel = pinocchio_model("anymal")
+    pdata = pmodel.createData()
+    dam = locomo.DifferentialActionModelFreeFwdDynamics(state, actuation)
+    x0 = state.rand(seed=7)
+    u = np.zeros(actuation.nu)
+
+    def drift(steps):
+        model = locomo.IntegratedActionModelRK4(dam, 0.05, steps)
+        data, x = model.createData(), x0.copy()
+        h0 = pin.computeCentroidalMomentum(pmodel, pdata, x[: state.nq], x[state.nq:]).angular.copy()
+        for _ in range(10):
+            model.calc(data, x, u)
+            x = data.xnext.copy()
+        h = pin.computeCentroidalMomentum(pmodel, pdata, x[: state.nq], x[state.nq:]).angular
+        return np.abs(h - h0).max() / np.abs(h0).max()
+
+    one, four = drift(1), drift(4)
+    assert four < one / 100, (one, four)
 
 
 def test_anymal_standing_quasi_static_stays_still():

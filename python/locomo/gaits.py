@@ -58,6 +58,7 @@ class GaitBuilder:
         self.mu = mu
         self.surface_rotation = np.eye(3)
         self.integrator = integrator
+        self.rk4_steps = 1  # RK4 steps per node (integrator 'rk4'), the control held over the node
         self.constrained = bool(constrained)
         self.state_lb, self.state_ub = locomo.state_limit_bounds(self.state)
         effort = robot.effort_limit[robot.nv - self.nu:]  # the actuated joints (the free flyer has none)
@@ -130,7 +131,7 @@ class GaitBuilder:
                       locomo.ActivationQuadraticBarrier(self.state_lb, self.state_ub))
         dam = locomo.DifferentialActionModelContactFwdDynamics(self.state, self.actuation, contacts, costs, 0.0)
         if self.integrator == "rk4":
-            model = locomo.IntegratedActionModelRK4(dam, dt)
+            model = locomo.IntegratedActionModelRK4(dam, dt, self.rk4_steps)
         else:
             model = locomo.IntegratedActionModelEuler(dam, dt)
         if self.constrained:

@@ -10,9 +10,12 @@ Integrated nodes propagate it through the integrator with the same (exact) Gauss
     Euler: H = dt · H_GN(x, u)
     RK4:   H = Σᵢ (wᵢ dt/6) Ȳᵢᵀ H_GN(yᵢ, u) Ȳᵢ,   Ȳᵢ = [[∂yᵢ/∂x, ∂yᵢ/∂u], [0, I]]
 with the stage points yᵢ = x ⊕ cᵢ dt kᵢ₋₁ rebuilt here from the differential model (c = 0, ½, ½, 1;
-w = 1, 2, 2, 1) and ∂yᵢ/∂(x, u) by finite differences of that chain (the stage chain rule).
+w = 1, 2, 2, 1; a free flyer's third stage and step add RKMK4's brackets dt²/8 [k₁, k₂] and
+dt²/12 [k₁, k₄], Pinocchio's se(3) cross product) and ∂yᵢ/∂(x, u) by finite differences of that
+chain (the stage chain rule).
 """
 import numpy as np
+import pinocchio as pin
 
 import locomo
 from fd import jacobian_u, jacobian_x
@@ -81,19 +84,33 @@ def impulse_gauss_newton(model, x, eps=1e-6):
     return gauss_newton(model.costs, evaluate, model.state, x, np.zeros(0), eps)
 
 
+def _bracket(state, a, b):
+    """[a, b] of two state tangents' configuration parts: the root free flyer's se(3) cross product."""
+    out = np.zeros(state.ndx)
+    robot = getattr(state, "robot", None)
+    if robot is not None and robot.floating_base:
+        out[:6] = pin.Motion(a[:6]).cross(pin.Motion(b[:6])).vector
+    return out
+
+
 def rk4_stages(dmodel, x, u, dt):
-    """The stage points y₀..y₃ of RK4 on the tangent bundle and the next state x ⊕ dt/6 Σ wᵢ kᵢ."""
+    """The stage points y₀..y₃ of RK4 on the tangent bundle and the next state
+    x ⊕ (dt/6 Σ wᵢ kᵢ + dt²/12 [k₁, k₄])."""
     state = dmodel.state
     nq = state.nq
     ys, ks = [], []
     for i, c in enumerate(RK4_POINTS):
-        y = x.copy() if i == 0 else state.integrate(x, c * dt * ks[-1])
+        if i == 0:
+            y = x.copy()
+        else:
+            step = c * dt * ks[-1] + (dt * dt / 8 * _bracket(state, ks[0], ks[1]) if i == 2 else 0.0)
+            y = state.integrate(x, step)
         d = dmodel.createData()
         dmodel.calc(d, y, u)
         ys.append(y)
         ks.append(np.concatenate([y[nq:], d.xout]))
-    xnext = state.integrate(x, dt / 6.0 * sum(w * k for w, k in zip(RK4_WEIGHTS, ks)))
-    return ys, xnext
+    step = dt / 6.0 * sum(w * k for w, k in zip(RK4_WEIGHTS, ks)) + dt * dt / 12 * _bracket(state, ks[0], ks[3])
+    return ys, state.integrate(x, step)
 
 
 def rk4_stage_jacobians(dmodel, x, u, dt, eps=1e-6):

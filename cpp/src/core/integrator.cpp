@@ -106,7 +106,7 @@ void IntegratedActionModelEuler::calcDiff(ActionData& data, const VecRef& x) con
   d.Lxx = d.differential->Lxx;
 }
 
-IntegratedActionDataRK4::IntegratedActionDataRK4(const IntegratedActionModel& m) : ActionData(m) {
+IntegratedActionDataRK4::IntegratedActionDataRK4(const IntegratedActionModel& m, int steps) : ActionData(m) {
   const int ndx = m.state()->ndx(), nu = m.nu();
   for (int i = 0; i < 4; ++i) {
     stage[i] = m.differential()->createData();
@@ -125,17 +125,31 @@ IntegratedActionDataRK4::IntegratedActionDataRK4(const IntegratedActionModel& m)
   tmp_u = MatrixXd::Zero(ndx, nu);
   LxxYx = MatrixXd::Zero(ndx, ndx);
   LxxYu = MatrixXd::Zero(ndx, nu);
+  if (!m.state()->commutative()) {
+    dU_dx = MatrixXd::Zero(ndx, ndx);
+    dU_du = MatrixXd::Zero(ndx, nu);
+  }
+  if (steps == 1) return;
+  s.assign(std::size_t(steps), m.state()->zero());
+  step_next = m.state()->zero();
+  step_Lx = VectorXd::Zero(ndx);
+  step_Lu = VectorXd::Zero(nu);
+  step_Fx = step_Lxx = Sx = next_Sx = LxxSx = MatrixXd::Zero(ndx, ndx);
+  step_Fu = step_Lxu = Su = next_Su = LxxSu = MatrixXd::Zero(ndx, nu);
+  step_Luu = MatrixXd::Zero(nu, nu);
 }
 
-IntegratedActionModelRK4::IntegratedActionModelRK4(std::shared_ptr<DifferentialActionModel> d, double dt)
-    : IntegratedActionModel(std::move(d), dt) {}
+IntegratedActionModelRK4::IntegratedActionModelRK4(std::shared_ptr<DifferentialActionModel> d, double dt, int steps)
+    : IntegratedActionModel(std::move(d), dt), steps_(steps) {
+  if (steps < 1 || steps > 1000) throw std::invalid_argument("steps must be in [1, 1000], got " + std::to_string(steps));
+}
 std::shared_ptr<ActionData> IntegratedActionModelRK4::createData() const {
-  return std::make_shared<IntegratedActionDataRK4>(*this);
+  return std::make_shared<IntegratedActionDataRK4>(*this, steps_);
 }
 
 namespace {
-constexpr double rk4_point[4] = {0., 0.5, 0.5, 1.};      // yᵢ = x ⊕ (cᵢ dt) kᵢ₋₁
-constexpr double rk4_weight[4] = {1., 2., 2., 1.};       // x' = x ⊕ dt/6 Σ wᵢ kᵢ
+constexpr double rk4_point[4] = {0., 0.5, 0.5, 1.};      // yᵢ = x ⊕ (cᵢ h) kᵢ₋₁
+constexpr double rk4_weight[4] = {1., 2., 2., 1.};       // x' = x ⊕ h/6 Σ wᵢ kᵢ
 }  // namespace
 
 DataCollector* IntegratedActionModelRK4::constraint_shared(ActionData& data) const {
@@ -143,58 +157,78 @@ DataCollector* IntegratedActionModelRK4::constraint_shared(ActionData& data) con
 }
 void IntegratedActionModelRK4::restoreConstraintWorkspace(ActionData& data, const VecRef& x, const VecRef& u,
                                                           bool diff) const {
-  // the constraints hold at the node's (x, u) = stage 1; calc and calcDiff end on stage 4
+  // the constraints hold at the node's (x, u) = stage 1 of the first step; calc and calcDiff end on
+  // stage 4 of the last
   auto& d = static_cast<IntegratedActionDataRK4&>(data);
   differential_->calc(*d.stage[0], x, u);
   if (diff) differential_->calcDiff(*d.stage[0], x, u);
 }
 
-void IntegratedActionModelRK4::calc(ActionData& data, const VecRef& x, const VecRef& u) const {
-  auto& d = static_cast<IntegratedActionDataRK4&>(data);
+void IntegratedActionModelRK4::stepCalc(IntegratedActionDataRK4& d, const VecRef& x, const VecRef& u, double h,
+                                        VectorXd& xnext, double& cost) const {
   const int nv = state_->nv();
-  d.cost = 0.;
+  cost = 0.;
   d.dx.setZero();
   for (int i = 0; i < 4; ++i) {
     if (i == 0) {
       d.y[0] = x;
     } else {
-      d.hk = d.k[i - 1] * (rk4_point[i] * dt_);
+      d.hk = d.k[i - 1] * (rk4_point[i] * h);
+      if (i == 2 && !state_->commutative()) state_->add_bracket(d.k[0].head(nv), d.k[1].head(nv), h * h / 8., d.hk.head(nv));
       state_->integrate(x, d.hk, d.y[i]);
     }
     differential_->calc(*d.stage[i], d.y[i], u);
     d.k[i].head(nv) = d.y[i].tail(nv);
     d.k[i].tail(nv) = d.stage[i]->xout;
-    d.dx += (rk4_weight[i] * dt_ / 6.) * d.k[i];
-    d.cost += (rk4_weight[i] * dt_ / 6.) * d.stage[i]->cost;
+    d.dx += (rk4_weight[i] * h / 6.) * d.k[i];
+    cost += (rk4_weight[i] * h / 6.) * d.stage[i]->cost;
   }
-  state_->integrate(x, d.dx, d.xnext);
+  if (!state_->commutative()) state_->add_bracket(d.k[0].head(nv), d.k[3].head(nv), h * h / 12., d.dx.head(nv));
+  state_->integrate(x, d.dx, xnext);
 }
 
-void IntegratedActionModelRK4::calcDiff(ActionData& data, const VecRef& x, const VecRef& u) const {
-  auto& d = static_cast<IntegratedActionDataRK4&>(data);
+void IntegratedActionModelRK4::stepCalcDiff(IntegratedActionDataRK4& d, const VecRef& x, const VecRef& u, double h,
+                                            MatrixXd& Fx, MatrixXd& Fu, VectorXd& Lx, VectorXd& Lu, MatrixXd& Lxx,
+                                            MatrixXd& Lxu, MatrixXd& Luu) const {
   const int nv = state_->nv();
   MatrixXd& sum_dk_dx = d.tmp_x;
   MatrixXd& sum_dk_du = d.tmp_u;
   sum_dk_dx.setZero();
   sum_dk_du.setZero();
-  d.Lx.setZero();
-  d.Lu.setZero();
-  d.Lxx.setZero();
-  d.Lxu.setZero();
-  d.Luu.setZero();
+  Lx.setZero();
+  Lu.setZero();
+  Lxx.setZero();
+  Lxu.setZero();
+  Luu.setZero();
   for (int i = 0; i < 4; ++i) {
-    // dyᵢ/dx = Jint_x + Jint_dx (cᵢ dt) dkᵢ₋₁/dx,  dyᵢ/du = Jint_dx (cᵢ dt) dkᵢ₋₁/du
+    // dyᵢ/dx = Jint_x + Jint_dx (cᵢ h) dkᵢ₋₁/dx,  dyᵢ/du = Jint_dx (cᵢ h) dkᵢ₋₁/du
     if (i == 0) {
       d.dy_dx[0].setIdentity();
       d.dy_du[0].setZero();
+    } else if (i == 2 && !state_->commutative()) {
+      // U₃ = h/2 k₂ + h²/8 [k₁, k₂] (configuration rows): dU₃ = h/2 dk₂ + h²/8 (ad_k₁ dk₂ − ad_k₂ dk₁)
+      const auto k1 = d.k[0].head(nv), k2 = d.k[1].head(nv);
+      d.hk = d.k[1] * (0.5 * h);
+      state_->add_bracket(k1, k2, h * h / 8., d.hk.head(nv));
+      state_->Jintegrate(x, d.hk, d.Jx, Argument::first);
+      state_->Jintegrate(x, d.hk, d.Jdx, Argument::second);
+      d.dU_dx = (0.5 * h) * d.dk_dx[1];
+      d.dU_du = (0.5 * h) * d.dk_du[1];
+      state_->add_ad(k1, d.dk_dx[1].topRows(nv), h * h / 8., d.dU_dx.topRows(nv));
+      state_->add_ad(k2, d.dk_dx[0].topRows(nv), -h * h / 8., d.dU_dx.topRows(nv));
+      state_->add_ad(k1, d.dk_du[1].topRows(nv), h * h / 8., d.dU_du.topRows(nv));
+      state_->add_ad(k2, d.dk_du[0].topRows(nv), -h * h / 8., d.dU_du.topRows(nv));
+      d.dy_dx[i] = d.Jx;
+      d.dy_dx[i].noalias() += d.Jdx * d.dU_dx;
+      d.dy_du[i].noalias() = d.Jdx * d.dU_du;
     } else {
-      const double h = rk4_point[i] * dt_;
-      d.hk = d.k[i - 1] * h;
+      const double hi = rk4_point[i] * h;
+      d.hk = d.k[i - 1] * hi;
       state_->Jintegrate(x, d.hk, d.Jx, Argument::first);
       state_->Jintegrate(x, d.hk, d.Jdx, Argument::second);
       d.dy_dx[i] = d.Jx;
-      d.dy_dx[i].noalias() += h * d.Jdx * d.dk_dx[i - 1];
-      d.dy_du[i].noalias() = h * d.Jdx * d.dk_du[i - 1];
+      d.dy_dx[i].noalias() += hi * d.Jdx * d.dk_dx[i - 1];
+      d.dy_du[i].noalias() = hi * d.Jdx * d.dk_du[i - 1];
     }
     DifferentialActionData& s = *d.stage[i];
     differential_->calcDiff(s, d.y[i], u);
@@ -204,7 +238,7 @@ void IntegratedActionModelRK4::calcDiff(ActionData& data, const VecRef& x, const
     d.dk_du[i].topRows(nv) = d.dy_du[i].bottomRows(nv);
     d.dk_du[i].bottomRows(nv) = s.Fu;
     d.dk_du[i].bottomRows(nv).noalias() += s.Fx * d.dy_du[i];
-    const double w = rk4_weight[i] * dt_ / 6.;
+    const double w = rk4_weight[i] * h / 6.;
     sum_dk_dx += w * d.dk_dx[i];
     sum_dk_du += w * d.dk_du[i];
     // cost wᵢ ℓ(yᵢ(x, u), u), Gauss–Newton through dyᵢ
@@ -213,20 +247,83 @@ void IntegratedActionModelRK4::calcDiff(ActionData& data, const VecRef& x, const
     d.LxxYx.noalias() = s.Lxx * Yx;
     d.LxxYu = s.Lxu;
     d.LxxYu.noalias() += s.Lxx * Yu;  // ℓxx Yu + ℓxu
-    d.Lx.noalias() += w * Yx.transpose() * s.Lx;
-    d.Lu += w * s.Lu;
-    d.Lu.noalias() += w * Yu.transpose() * s.Lx;
-    d.Lxx.noalias() += w * Yx.transpose() * d.LxxYx;
-    d.Lxu.noalias() += w * Yx.transpose() * d.LxxYu;
-    d.Luu += w * s.Luu;
-    d.Luu.noalias() += w * Yu.transpose() * d.LxxYu;
-    d.Luu.noalias() += w * s.Lxu.transpose() * Yu;
+    Lx.noalias() += w * Yx.transpose() * s.Lx;
+    Lu += w * s.Lu;
+    Lu.noalias() += w * Yu.transpose() * s.Lx;
+    Lxx.noalias() += w * Yx.transpose() * d.LxxYx;
+    Lxu.noalias() += w * Yx.transpose() * d.LxxYu;
+    Luu += w * s.Luu;
+    Luu.noalias() += w * Yu.transpose() * d.LxxYu;
+    Luu.noalias() += w * s.Lxu.transpose() * Yu;
+  }
+  if (!state_->commutative()) {  // dx += h²/12 [k₁, k₄]: its derivative h²/12 (ad_k₁ dk₄ − ad_k₄ dk₁)
+    const auto k1 = d.k[0].head(nv), k4 = d.k[3].head(nv);
+    state_->add_ad(k1, d.dk_dx[3].topRows(nv), h * h / 12., sum_dk_dx.topRows(nv));
+    state_->add_ad(k4, d.dk_dx[0].topRows(nv), -h * h / 12., sum_dk_dx.topRows(nv));
+    state_->add_ad(k1, d.dk_du[3].topRows(nv), h * h / 12., sum_dk_du.topRows(nv));
+    state_->add_ad(k4, d.dk_du[0].topRows(nv), -h * h / 12., sum_dk_du.topRows(nv));
   }
   state_->Jintegrate(x, d.dx, d.Jx, Argument::first);
   state_->Jintegrate(x, d.dx, d.Jdx, Argument::second);
-  d.Fx = d.Jx;
-  d.Fx.noalias() += d.Jdx * sum_dk_dx;
-  d.Fu.noalias() = d.Jdx * sum_dk_du;
+  Fx = d.Jx;
+  Fx.noalias() += d.Jdx * sum_dk_dx;
+  Fu.noalias() = d.Jdx * sum_dk_du;
+}
+
+void IntegratedActionModelRK4::calc(ActionData& data, const VecRef& x, const VecRef& u) const {
+  auto& d = static_cast<IntegratedActionDataRK4&>(data);
+  if (steps_ == 1) return stepCalc(d, x, u, dt_, d.xnext, d.cost);
+  const double h = dt_ / steps_;
+  d.cost = 0.;
+  d.s[0] = x;
+  for (int j = 0; j < steps_; ++j) {
+    double cost;
+    VectorXd& next = j + 1 < steps_ ? d.s[std::size_t(j) + 1] : d.xnext;
+    stepCalc(d, d.s[std::size_t(j)], u, h, next, cost);
+    d.cost += cost;
+  }
+}
+
+void IntegratedActionModelRK4::calcDiff(ActionData& data, const VecRef& x, const VecRef& u) const {
+  auto& d = static_cast<IntegratedActionDataRK4&>(data);
+  if (steps_ == 1) return stepCalcDiff(d, x, u, dt_, d.Fx, d.Fu, d.Lx, d.Lu, d.Lxx, d.Lxu, d.Luu);
+  // sⱼ₊₁ = φ(sⱼ, u): with Sx = ∂sⱼ/∂x, Su = ∂sⱼ/∂u, the step's cost ℓⱼ(sⱼ, u) adds (Gauss–Newton)
+  // Lx += Sxᵀ ℓx, Lu += Suᵀ ℓx + ℓu, Lxx += Sxᵀ ℓxx Sx, Lxu += Sxᵀ (ℓxx Su + ℓxu),
+  // Luu += Suᵀ ℓxx Su + Suᵀ ℓxu + ℓxuᵀ Su + ℓuu; then Sx ← φx Sx, Su ← φx Su + φu.
+  // The stage data hold the last step after calc: each step is evaluated again before its calcDiff
+  // (which reads its calc), from the start points calc stored (calc must precede calcDiff).
+  const double h = dt_ / steps_;
+  d.Lx.setZero();
+  d.Lu.setZero();
+  d.Lxx.setZero();
+  d.Lxu.setZero();
+  d.Luu.setZero();
+  d.Sx.setIdentity();
+  d.Su.setZero();
+  for (int j = 0; j < steps_; ++j) {
+    const VectorXd& sj = d.s[std::size_t(j)];
+    double cost;
+    stepCalc(d, sj, u, h, d.step_next, cost);
+    stepCalcDiff(d, sj, u, h, d.step_Fx, d.step_Fu, d.step_Lx, d.step_Lu, d.step_Lxx, d.step_Lxu, d.step_Luu);
+    d.LxxSx.noalias() = d.step_Lxx * d.Sx;
+    d.LxxSu = d.step_Lxu;
+    d.LxxSu.noalias() += d.step_Lxx * d.Su;  // ℓxx Su + ℓxu
+    d.Lx.noalias() += d.Sx.transpose() * d.step_Lx;
+    d.Lu += d.step_Lu;
+    d.Lu.noalias() += d.Su.transpose() * d.step_Lx;
+    d.Lxx.noalias() += d.Sx.transpose() * d.LxxSx;
+    d.Lxu.noalias() += d.Sx.transpose() * d.LxxSu;
+    d.Luu += d.step_Luu;
+    d.Luu.noalias() += d.Su.transpose() * d.LxxSu;
+    d.Luu.noalias() += d.step_Lxu.transpose() * d.Su;
+    d.next_Sx.noalias() = d.step_Fx * d.Sx;
+    d.next_Su = d.step_Fu;
+    d.next_Su.noalias() += d.step_Fx * d.Su;
+    d.Sx.swap(d.next_Sx);
+    d.Su.swap(d.next_Su);
+  }
+  d.Fx = d.Sx;
+  d.Fu = d.Su;
 }
 
 void IntegratedActionModelRK4::calc(ActionData& data, const VecRef& x) const {

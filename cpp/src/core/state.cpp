@@ -36,6 +36,9 @@ void State::check_compatible(std::string_view part, const State& other) const {
 }
 void StateVector::integrate(const VecRef& x, const VecRef& dx, VecOut xout) const { xout = x + dx; }
 void StateVector::diff(const VecRef& x0, const VecRef& x1, VecOut dxout) const { dxout = x1 - x0; }
+void State::add_bracket(const VecRef&, const VecRef&, double, VecOut) const {}  // commutative: [a, b] = 0
+void State::add_ad(const VecRef&, const MatRef&, double, MatOut) const {}
+
 void State::JintegrateQ(const VecRef&, const VecRef&, MatOut, Argument) const {
   throw std::logic_error("JintegrateQ: the state's tangent does not split into (q, v)");
 }

@@ -17,10 +17,27 @@ StateMultibody::StateMultibody(std::shared_ptr<Robot> robot)
     const auto& joint = m.joints[j];
     const bool identity = joint.nv() == 1 && (joint.nq() == 1 || joint.nq() == 2);  // R or SO(2)
     if (!identity) dense_jacobian_block_ = std::max(dense_jacobian_block_, joint.idx_v() + joint.nv());
+    if (joint.shortname() == "JointModelFreeFlyer") free_flyers_.push_back(joint.idx_v());
   }
   free_flyer_then_1dof_ = robot_->floating_base() && m.joints[1].shortname() == "JointModelFreeFlyer" &&
                           dense_jacobian_block_ == 6;
   free_flyer_then_vector_ = free_flyer_then_1dof_ && nq_ - 7 == nv_ - 6;  // no SO(2) joint
+}
+
+void StateMultibody::add_bracket(const VecRef& a, const VecRef& b, double alpha, VecOut out) const {
+  for (const int i : free_flyers_) {
+    const pinocchio::Motion ma(Eigen::Matrix<double, 6, 1>(a.segment<6>(i)));
+    const pinocchio::Motion mb(Eigen::Matrix<double, 6, 1>(b.segment<6>(i)));
+    out.segment<6>(i) += alpha * ma.cross(mb).toVector();
+  }
+}
+
+void StateMultibody::add_ad(const VecRef& a, const MatRef& M, double alpha, MatOut out) const {
+  for (const int i : free_flyers_) {
+    const pinocchio::Motion ma(Eigen::Matrix<double, 6, 1>(a.segment<6>(i)));
+    const Eigen::Matrix<double, 6, 6> ad = ma.toActionMatrix();  // [[ω×, v×], [0, ω×]]
+    out.middleRows<6>(i).noalias() += alpha * ad * M.middleRows<6>(i);
+  }
 }
 
 namespace {

@@ -505,7 +505,7 @@ class _FlipBiped(_FreeOrientation, _TouchdownVelocity, gaits.BipedGait):
 def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flying_knots=40, landed_knots=20,
          rotation_weight=1e4, torque_weight=1e2, stages=4, integrator="euler", joint_velocity_limit=None,
          flight_substeps=1, flight_edge_substeps=1, flight_momentum_weight=0.0, momentum_passes=0,
-         flight_edge_nodes=1, free_touchdown_velocity=False, torque_share=1.0, name=None):
+         flight_edge_nodes=1, free_touchdown_velocity=False, torque_share=1.0, flight_rk4_steps=1, name=None):
     """Take off on all feet, turn the base `turn` degrees about the world y axis in flight (> 0: a
     front flip, nose down first; < 0: a back flip), land on all feet `jump_length` ahead, settle.
 
@@ -522,7 +522,9 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
     warm start cancels out: the targets beyond 180° pull the other way.)
     The flight's discretization: its nodes at dt / flight_substeps (as many times more of them), the
     first and the last flight_edge_nodes of them split in flight_edge_substeps (takeoff and touchdown:
-    where the plans move fastest and their integrator errs most). free_touchdown_velocity: the touchdown doesn't weigh
+    where the plans move fastest and their integrator errs most); flight_rk4_steps (integrator 'rk4'):
+    RK4 steps per flight node, the torque held over the node (accuracy without more nodes).
+    free_touchdown_velocity: the touchdown doesn't weigh
     the velocities it lands with (see _TouchdownVelocity). flight_momentum_weight > 0 with
     momentum_passes: after the solve, the flight nodes and the touchdown weigh ‖L − L̄‖² (L̄: the
     solution's mean flight angular momentum about the CoM) and the problem is solved again, L̄ updated
@@ -550,6 +552,9 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
     flight_momentum_weight = _check("flight_momentum_weight", flight_momentum_weight, 0.0, 1e12, strict_low=False)
     momentum_passes = _check_int("momentum_passes", momentum_passes, 0, 20)
     torque_share = _check("torque_share", torque_share, 0.0, 1.0)
+    flight_rk4_steps = _check_int("flight_rk4_steps", flight_rk4_steps, 1, 100)
+    if flight_rk4_steps > 1 and integrator != "rk4":
+        raise ValueError(f"flight_rk4_steps needs integrator 'rk4', got {integrator!r}")
     if momentum_passes and not flight_momentum_weight > 0:
         raise ValueError("momentum_passes needs flight_momentum_weight > 0")
     robot = load_robot(robot_name)
@@ -576,6 +581,7 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
         touchdowns = [[(f, landing[f]) for f in builder.feet]]  # what result_extras records of a gait
         nodes = [builder.support_node(dt, builder.feet) for _ in range(ground_knots)]
         flight_nodes = []
+        builder.rk4_steps = flight_rk4_steps
         for k, start in enumerate(flight_starts + ([flight_time] if fraction < 1 else [])):
             node = builder.support_node(flight_dts[min(k, len(flight_dts) - 1)], [])
             node.differential.costs.add(
@@ -597,6 +603,7 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
                     locomo.ActivationQuadraticBarrier(lb, -lb))
             flight_nodes.append(len(nodes))
             nodes.append(node)
+        builder.rk4_steps = 1
         if fraction < 1:
             if torque_weight > 0:
                 add_torque_barrier(builder, nodes, torque_weight, torque_share)
@@ -970,12 +977,12 @@ def flight_momentum(maneuver, xs, us, substeps=50):
     b = maneuver.builder
     ev = _momentum_evaluator(b.state)
     free = locomo.DifferentialActionModelFreeFwdDynamics(b.state, b.actuation, locomo.CostSum(b.state, b.nu))
-    fine = {}  # node dt → (RK4 model at dt / substeps, its data)
+    fine = {}  # node dt → (a node of `substeps` RK4 steps, its data)
 
     def flow(k):
         dt = float(maneuver.problem.running_models[k].dt) if k < maneuver.problem.T else maneuver.dt
         if dt not in fine:
-            model = locomo.IntegratedActionModelRK4(free, dt / substeps)
+            model = locomo.IntegratedActionModelRK4(free, dt, substeps)
             fine[dt] = (model, model.createData())
         return fine[dt]
 
@@ -995,11 +1002,10 @@ def flight_momentum(maneuver, xs, us, substeps=50):
         for i, k in enumerate(seg):
             x = np.array(states[i])
             fine_model, data = flow(k)
-            for _ in range(substeps):
-                fine_model.calc(data, x, us[k])
-                x = np.array(data.xnext)
-                fine_model.calc(data, chained, us[k])
-                chained = np.array(data.xnext)
+            fine_model.calc(data, x, us[k])
+            x = np.array(data.xnext)
+            fine_model.calc(data, chained, us[k])
+            chained = np.array(data.xnext)
             rollout = max(rollout, float(np.linalg.norm(ev.calc(x).r[3:] - L[i]) / scale))
             R_plan = _quaternion_matrix(np.asarray(states[i + 1])[3:7])
             R_flow = _quaternion_matrix(x[3:7])

@@ -50,6 +50,15 @@ class State {
   /// integrators use it to skip products.
   virtual int dense_jacobian_block() const { return ndx_; }
 
+  /// The configuration space's Lie bracket on velocity-sized tangents a, b (size nv): zero (the
+  /// default) on vector spaces and SO(2); a free flyer's SE(3) doesn't commute. RK4 corrects its
+  /// stages with it (Munthe-Kaas' RKMK4): without, it is of order 2 on SE(3).
+  virtual bool commutative() const { return true; }
+  /// out += α [a, b] (a, b, out of size nv)
+  virtual void add_bracket(const VecRef& a, const VecRef& b, double alpha, VecOut out) const;
+  /// out += α ad_a M, ad_a b = [a, b] (M and out nv × n): the bracket's Jacobian in its second argument
+  virtual void add_ad(const VecRef& a, const MatRef& M, double alpha, MatOut out) const;
+
   /// Throws unless x has size nx and is finite.
   /// Throws std::invalid_argument naming `name` unless x is a valid state: size nx, finite, and (robots)
   /// unit quaternions and unit complex numbers of SO(2) joints.

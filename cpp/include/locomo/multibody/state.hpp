@@ -29,8 +29,15 @@ class StateMultibody : public State {
   /// The joints up to the last one whose difference / integration Jacobians are not the identity (the
   /// free-flyer's SE(3) block; 1-dof joints, bounded or not, have unit Jacobians).
   int dense_jacobian_block() const override { return dense_jacobian_block_; }
+  /// The free flyers' se(3) brackets, [(v₁, ω₁), (v₂, ω₂)] = (ω₁ × v₂ − ω₂ × v₁, ω₁ × ω₂) (Pinocchio's
+  /// Motion::cross; its ⊕ is q · exp(v)). Other non-commutative joints (spherical, planar) are not
+  /// corrected: RK4 stays of order 2 on them.
+  bool commutative() const override { return free_flyers_.empty(); }
+  void add_bracket(const VecRef& a, const VecRef& b, double alpha, VecOut out) const override;
+  void add_ad(const VecRef& a, const MatRef& M, double alpha, MatOut out) const override;
 
  private:
+  std::vector<int> free_flyers_;  // idx_v of every free-flyer joint
   std::shared_ptr<Robot> robot_;
   int dense_jacobian_block_ = 0;
   // The common legged-robot layout, whose ⊕, ⊖ and Jacobians skip Pinocchio's per-joint dispatch: a
