@@ -9,6 +9,7 @@
 //        with `steps` > 1, that many RK4 steps of dt/steps per node, the control held (the integrator
 //        steps inside a shooting interval of direct multiple shooting, Bock & Plitt 1984).
 // Derivatives are the exact chain rule through the state's Jintegrate (Gauss–Newton Hessians).
+// The differential data compute in the node's workspace: each call binds it to them (workspace.hpp).
 #pragma once
 
 #include <array>

@@ -5,6 +5,7 @@
 #include <cstdint>
 
 #include "locomo/core/fwd.hpp"
+#include "locomo/core/workspace.hpp"
 
 namespace locomo {
 
@@ -58,6 +59,10 @@ class State {
   virtual void add_bracket(const VecRef& a, const VecRef& b, double alpha, VecOut out) const;
   /// out += α ad_a M, ad_a b = [a, b] (M and out nv × n): the bracket's Jacobian in its second argument
   virtual void add_ad(const VecRef& a, const MatRef& M, double alpha, MatOut out) const;
+
+  /// The workspace the nodes of this state compute in (workspace.hpp): null when they need none (the
+  /// default); robots: a Pinocchio Data (StateMultibody).
+  virtual std::unique_ptr<Workspace> createWorkspace() const { return nullptr; }
 
   /// Throws unless x has size nx and is finite.
   /// Throws std::invalid_argument naming `name` unless x is a valid state: size nx, finite, and (robots)
