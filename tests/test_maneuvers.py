@@ -317,6 +317,23 @@ def test_solo12_backflip_turns_360_and_lands_conserving_momentum():
     assert m["flight_open_loop_orientation_error_deg"] < 0.1
 
 
+def test_biped_front_flip_turns_360_and_lands_conserving_momentum():
+    """The scenario's front flip (Talos legs; RK4 flight at 5 ms, two RKMK4 steps per node, its first
+    and last nodes split in 10): ~35-60 s here."""
+    maneuver = M.flip("talos_legs", **M.TALOS_LEGS_FRONT_FLIP)
+    flight = maneuver.problem.running_models[maneuver.flight_nodes[1]]
+    assert isinstance(flight, locomo.IntegratedActionModelRK4) and flight.steps == 2
+    assert maneuver.problem.running_models[0].steps == 1  # the ground phases: one step
+    solver, log = M.solve_maneuver(maneuver)
+    m = M.metrics(maneuver, solver)
+    assert log[-1][0] == "converged"
+    assert abs(m["turned_deg"] - 360.0) < 1.0  # a front flip, not a 0° hop
+    assert m["rotation_error_deg"] < 1.0
+    assert m["landing_error"] < 0.01
+    assert m["flight_angular_momentum_rollout_drift"] < 1e-6
+    assert m["flight_angular_momentum_plan_drift"] < 1e-6  # 3.4e-7 measured (1.8e-5 before RKMK4)
+
+
 def test_flip_flight_discretization_and_touchdown_weights():
     maneuver = M.flip("solo12", **dict(M.SOLO12_BACKFLIP, flight_substeps=2, flight_edge_substeps=5))
     dts = [maneuver.problem.running_models[k].dt for k in maneuver.flight_nodes]

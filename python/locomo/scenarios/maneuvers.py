@@ -638,10 +638,11 @@ def flip(robot_name, turn=360.0, jump_length=0.0, dt=0.01, ground_knots=20, flyi
                     momentum_terms=momentum_terms, passes=[set_momentum_reference] * momentum_passes)
 
 
-# the flight at dt/4 (5 ms), its first and last nodes split in 10: the plan's L drift 6.5e-5 → 1.8e-5
-# (docs/maneuvers.md: 1e-6 would need ~1-ms nodes through the whole flight)
+# the flight at dt/4 (5 ms), its first and last nodes split in 10, two RK4 steps per flight node: the
+# plan's L drift 6.5e-5 → 1.8e-5 (RK4 of order 2 on SE(3)) → 1.2e-6 (RKMK4) → 3.4e-7 (docs/maneuvers.md)
 TALOS_LEGS_FRONT_FLIP = dict(turn=360.0, jump_length=0.0, dt=0.02, ground_knots=25, flying_knots=30,
-                             landed_knots=20, stages=4, integrator="rk4", flight_substeps=4, flight_edge_substeps=10)
+                             landed_knots=20, stages=4, integrator="rk4", flight_substeps=4, flight_edge_substeps=10,
+                             flight_rk4_steps=2)
 # the touchdown free of velocity costs, its first and last flight nodes split in 20, the flight's joint
 # velocities within 30 rad/s: what brought the plan's momentum drift from 1.0 to 6e-7 (docs/maneuvers.md)
 SOLO12_BACKFLIP = dict(turn=-360.0, jump_length=0.0, dt=0.01, ground_knots=20, flying_knots=40, landed_knots=20,
