@@ -131,7 +131,8 @@ def test_constrained_anymal_jump_meets_its_hard_constraints():
     solver, log = M.solve_maneuver(maneuver)
     assert isinstance(solver, locomo.SolverCSQP)
     assert [status for status, _, _ in log] == ["converged", "converged"], solver.status_message  # FDDP, CSQP
-    assert solver.constraint_violation <= 1e-6 and solver.kkt <= 1e-5
+    assert solver.relative_kkt and solver.constraint_violation <= 1e-6
+    assert solver.kkt <= solver.termination_tolerance * solver.kkt_scale
     m = M.metrics(maneuver, solver)
     assert m["min_friction_margin"] >= -1e-6
     assert m["peak_torque_over_limit"] <= 1 + 1e-6

@@ -232,9 +232,10 @@ class _JumpBiped(_JumpCone, _TouchdownVelocity, gaits.BipedGait):
 
 
 # ---------------------------------------------------------------------------------------- box jumps
-# SolverCSQP's settings for the constrained jumps: the KKT residual's last decade below 1e-5 is at its noise
-# floor (docs/performance.md); a QP that stalls for 20 SQP iterations, not 5, before "infeasible"
-CONSTRAINED_JUMP_SETTINGS = dict(termination_tolerance=1e-5, infeasibility_window=20)
+# SolverCSQP's settings for the constrained jumps: the absolute KKT residual's last decades are at its noise
+# floor (weights up to 1e10; docs/performance.md): the residual relative to its terms (OSQP's stop); a QP
+# that stalls for 20 SQP iterations, not 5, before "infeasible"
+CONSTRAINED_JUMP_SETTINGS = dict(relative_kkt=True, infeasibility_window=20)
 
 def _flight_dts(h, knots, edge_substeps, edge_nodes=1):
     """The flight's node durations: `knots` nodes of h, the first and the last `edge_nodes` of them split

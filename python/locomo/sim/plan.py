@@ -152,6 +152,8 @@ def solve_scenario(name, dt=None, knots=None, max_iter=None, xs=None, us=None, t
         bound_torques(list(sc.problem.running_models) + [sc.problem.terminal_model], builder.actuation)
     solver_class = locomo.SolverCSQP if constrained else locomo.SolverBoxFDDP if torque_limits else locomo.SolverFDDP
     solver = solver_class(sc.problem)
+    if constrained:  # the gaits' weights reach 1e8: the KKT residual relative to its terms (OSQP's stop)
+        solver.relative_kkt = True
     if xs is not None:
         if len(xs) != sc.problem.T + 1 or len(us) != sc.problem.T:
             raise ValueError(f"the results file has {len(xs)} states; scenario '{name}' has "
