@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import locomo
-from locomo import cli, robots
+from locomo import cli, gaits, robots
 from locomo.sim import controllers, model as sim_model, plan as sim_plan, run as sim_run  # before mujoco: MUJOCO_GL
 
 import mujoco  # noqa: E402
@@ -229,6 +229,32 @@ def test_constrained_window_nodes(constrained_jump_plan):
         assert [m.nc for m in problem2.running_models] == [m.nc for m in nodes]
     with pytest.raises(ValueError, match="constrained_nodes"):
         mpc.MPC(plan, sm, 0.5, constrained_nodes=-1)
+
+
+def test_mpc_nodes_keep_rk4_steps():
+    """MPC's rebuilt nodes (a constrained node without its stack, a partial first node) keep the node's
+    integrator, RK4 steps per node and torque bounds: over the node's own dt, the same transition."""
+    from locomo.sim import mpc
+
+    builder = gaits.QuadrupedGait(robots.load("solo12"), integrator="rk4", constrained=True)
+    builder.rk4_steps = 3
+    node = builder.support_node(0.02, builder.feet)
+    assert node.steps == 3 and node.nc > 0 and node.has_control_bounds
+    ctrl = mpc.MPC.__new__(mpc.MPC)   # only what partial_node reads
+    ctrl.models, ctrl.times, ctrl.constrained_nodes = [node], np.array([0.0, 0.02]), 1
+    x = builder.x_default.copy()
+    x[builder.state.nq:] = np.random.default_rng(0).normal(size=builder.state.nv)   # a fast transition
+    u = np.asarray(node.quasi_static(node.createData(), builder.x_default))
+    data = node.createData()
+    node.calc(data, x, u)
+    for copy, nc in ((mpc.MPC._soft(node), 0), (ctrl.partial_node(0, 0.0), node.nc)):
+        assert type(copy) is type(node) and copy.steps == 3 and copy.nc == nc, type(copy)
+        assert np.array_equal(copy.u_lb, node.u_lb) and np.array_equal(copy.u_ub, node.u_ub)
+        d = copy.createData()
+        copy.calc(d, x, u)
+        # the same steps: equal to rounding (one RK4 step instead of three: off by ~1e-5, measured)
+        assert np.abs(np.asarray(builder.state.diff(data.xnext, d.xnext))).max() < 1e-12
+    assert ctrl.partial_node(0, 0.01).steps == 3
 
 
 def test_constrained_biped_jump_is_shorter():

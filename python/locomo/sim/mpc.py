@@ -31,6 +31,16 @@ CSQP_CONSTRAINED_NODES = 5
 CSQP_SETTINGS = dict(eps_abs=1e-2, th_primal=0.1, termination_tolerance=0.1)
 
 
+def _integrated_like(m, dt):
+    """Integrated node m over dt instead of m.dt: the same differential model, integrator, RK4 steps per
+    node and control bounds; no hard constraints (the caller sets them)."""
+    steps = getattr(m, "steps", None)   # IntegratedActionModelRK4: RK4 steps per node
+    node = type(m)(m.differential, dt) if steps is None else type(m)(m.differential, dt, int(steps))
+    if m.has_control_bounds:
+        node.set_control_bounds(m.u_lb, m.u_ub)
+    return node
+
+
 class MPC(Controller):
     name = "mpc"
     feedback = True   # between ticks: the first node's Riccati policy (False: its u*, held)
@@ -126,10 +136,7 @@ class MPC(Controller):
         """Node m without its hard constraints (its costs and control bounds kept); impulse nodes as they are."""
         if m.constraints is None or not hasattr(m, "differential"):
             return m
-        twin = type(m)(m.differential, float(m.dt))
-        if m.has_control_bounds:
-            twin.set_control_bounds(m.u_lb, m.u_ub)
-        return twin
+        return _integrated_like(m, float(m.dt))
 
     def model(self, i, s):
         """Node i of the window starting at node s: constrained within its first `constrained_nodes`."""
@@ -140,11 +147,9 @@ class MPC(Controller):
         tick inside a node (the bipeds' 30 ms nodes, ticks every 15 ms) starts the horizon at t; with the
         node's hard constraints and control bounds."""
         m = self.models[k]
-        p = type(m)(m.differential, float(self.times[k + 1] - t))
+        p = _integrated_like(m, float(self.times[k + 1] - t))
         if m.constraints is not None and self.constrained_nodes > 0:
             p.constraints = m.constraints
-        if m.has_control_bounds:
-            p.set_control_bounds(m.u_lb, m.u_ub)
         return p
 
     def window_problem(self, x, s, t=None):
