@@ -11,7 +11,11 @@ The astronaut is also built in Crocoddyl (zero gravity too; without its angular-
 Crocoddyl's free dynamics can't evaluate): same cost at the same trajectory, time per iteration.
 --momentum-study: the flips' and box jumps' plan L drift under other flight discretizations.
 
-Usage: python bench/maneuvers.py [--only name,name] [--no-crocoddyl] [--simulate] [--out FILE.json]
+--simulate: also execute the contact maneuvers in MuJoCo (maneuvers.simulate) under each of --controllers
+(default riccati,riccati-stance).
+
+Usage: python bench/maneuvers.py [--only name,name] [--no-crocoddyl] [--simulate [--controllers a,b]]
+       [--out FILE.json]
 """
 import argparse
 import datetime
@@ -32,6 +36,8 @@ from common import best_time, machine  # noqa: E402
 
 import locomo  # noqa: E402
 from locomo.scenarios import maneuvers as M  # noqa: E402
+from locomo.sim import controllers as sim_controllers  # noqa: E402
+from locomo.sim import run as sim_run  # noqa: E402
 
 
 def maneuvers():
@@ -192,20 +198,19 @@ def compare_astronaut(maneuver, solver, iterations=5):
 
 
 def mujoco_table(rows):
-    lines = ["| maneuver | executes | stopped (s of plan s) | flip-aware | landed | why not "
-             "| max orient. err vs plan (°) | final foot err (cm) | max τ / limit asked |", "|" + "---|" * 9]
+    lines = ["| maneuver | controller | executes | stopped (s of plan s) | flip-aware | landed | why not "
+             "| max orient. err vs plan (°) | final foot err (cm) | max τ / limit asked |", "|" + "---|" * 10]
     for r in rows:
-        s = r.get("mujoco_riccati")
-        if not s:
-            continue
-        if "error" in s:
-            lines.append(f"| {r['name']} | not simulated: {s['error']} |" + " |" * 7)
-            continue
-        stopped = (f"{s['fell_reason']} at {s['fell_time_s']:.2f}" if s["fell"] else "no") + \
-            f" ({s['plan_duration_s']:.2f})"
-        lines.append(f"| {r['name']} | {fmt(s['executes'])} | {stopped} | {fmt(s['flip_aware'])} | "
-                     f"{fmt(s['landed'])} | {s['landing_reason'] or '–'} | {s['max_orientation_error_deg']:.1f} | "
-                     f"{100 * s['final_foot_error_m']:.1f} | {s['max_torque_ratio']:.2f} |")
+        for controller, s in r.get("mujoco", {}).items():
+            if "error" in s:
+                lines.append(f"| {r['name']} | {controller} | not simulated: {s['error']} |" + " |" * 7)
+                continue
+            stopped = (f"{s['fell_reason']} at {s['fell_time_s']:.2f}" if s["fell"] else "no") + \
+                f" ({s['plan_duration_s']:.2f})"
+            lines.append(f"| {r['name']} | {controller} | {fmt(s['executes'])} | {stopped} | "
+                         f"{fmt(s['flip_aware'])} | {fmt(s['landed'])} | {s['landing_reason'] or '–'} | "
+                         f"{s['max_orientation_error_deg']:.1f} | {100 * s['final_foot_error_m']:.1f} | "
+                         f"{s['max_torque_ratio']:.2f} |")
     return "\n".join(lines)
 
 
@@ -266,11 +271,17 @@ def main():
     p.add_argument("--only", default="")
     p.add_argument("--no-crocoddyl", action="store_true")
     p.add_argument("--out", default="")
-    p.add_argument("--simulate", action="store_true", help="also execute the contact maneuvers in MuJoCo (Riccati)")
+    p.add_argument("--simulate", action="store_true", help="also execute the contact maneuvers in MuJoCo")
+    p.add_argument("--controllers", default="riccati,riccati-stance",
+                   help="with --simulate: the controllers, comma-separated (locomo.sim's and MANEUVER_CONTROLLERS)")
     p.add_argument("--momentum-study", action="store_true",
                    help="only the flights' L drift at finer discretizations (flips, box jumps)")
     args = p.parse_args()
     todo = maneuvers()
+    known = sim_run.CONTROLLER_NAMES + tuple(sim_controllers.MANEUVER_CONTROLLERS)
+    controllers = [c for c in args.controllers.split(",") if c]
+    if not controllers or any(c not in known for c in controllers):
+        sys.exit(f"--controllers: {args.controllers!r}, known: {', '.join(known)}")
     if args.only:
         unknown = [n for n in args.only.split(",") if n not in todo]
         if unknown:
@@ -288,11 +299,13 @@ def main():
         if name == "talos_astronaut" and not args.no_crocoddyl:
             comparison = compare_astronaut(maneuver, solver)
         if args.simulate and name != "talos_astronaut":
-            try:
-                row["mujoco_riccati"] = M.simulate(maneuver, solver)
-            except ValueError as e:  # the arms-locked strides: a reduced model
-                row["mujoco_riccati"] = {"error": str(e)}
-            print(f"  MuJoCo (Riccati): {row['mujoco_riccati']}", flush=True)
+            row["mujoco"] = {}
+            for controller in controllers:
+                try:
+                    row["mujoco"][controller] = M.simulate(maneuver, solver, controller)
+                except ValueError as e:  # the arms-locked strides: a reduced model
+                    row["mujoco"][controller] = {"error": str(e)}
+                print(f"  MuJoCo ({controller}): {row['mujoco'][controller]}", flush=True)
         del maneuver, solver
     print()
     print(table(rows))

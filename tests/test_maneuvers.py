@@ -104,9 +104,13 @@ def test_jump_scenario_conserves_momentum_within_the_limits(name):
     """The registered box jumps (RK4 flights at 2.5 ms, stiff box guards, barriers with margins), solved
     from the trivial warm start as `locomo solve` does: the plan's own flight states conserve L to 1e-6
     (6e-7 measured; 0.09 and 0.16 with the Euler flights), inside the exact friction cone and the effort
-    limits, over the box and on their targets. ~7 s (Talos legs, 164 nodes) and ~20 s (ANYmal, 258)."""
+    limits, over the box and on their targets. ~7 s (Talos legs, 164 nodes) and ~20 s (ANYmal, 258).
+    ANYmal's plan executes in MuJoCo under riccati-stance (~1 s)."""
     assert name in scenarios.names()
-    sc = scenarios.build(name)
+    robot, params = {"talos_legs_jump_obstacle": ("talos_legs", M.TALOS_LEGS_JUMP_OBSTACLE),
+                     "anymal_jump_obstacle": ("anymal", M.ANYMAL_JUMP_OBSTACLE)}[name]
+    maneuver = M.jump_obstacle(robot, name=name, **params)
+    sc = maneuver.scenario()  # what scenarios.build(name) returns
     assert not sc.constrained
     solver = locomo.SolverFDDP(sc.problem)
     solver.solve(sc.init_xs, sc.init_us, sc.max_iter)
@@ -120,6 +124,15 @@ def test_jump_scenario_conserves_momentum_within_the_limits(name):
     assert m["feet_crossed_box"] and m["box_clearance"] >= 0.01  # 3.7 cm measured (guard: 3 cm)
     assert m["flight_open_loop_orientation_error_deg"] < 0.05  # the Euler flight: 25.6°
     assert sc.extras(solver)["contact_force_world"].shape[0] == sc.problem.T
+    if robot == "anymal":
+        # MuJoCo: the Riccati policy on the ground and the joints' PD in flight land it and stand (feet
+        # 0.9 cm off their targets, tilt ≤ 3.5°); the Riccati policy in flight too tips it over 45° after
+        # the landing, asking 1250 × the effort limits
+        r = M.simulate(maneuver, solver, "riccati-stance")
+        assert r["executes"] and r["controller"] == "riccati-stance"
+        assert r["final_foot_error_m"] < 0.03 and r["max_tilt_after_landing_deg"] < 10 and r["max_torque_ratio"] < 5
+        r = M.simulate(maneuver, solver, "riccati")
+        assert not r["executes"] and r["fell_reason"] == "tilt" and r["max_torque_ratio"] > 100
 
 
 def test_constrained_anymal_jump_meets_its_hard_constraints():
@@ -431,3 +444,84 @@ def test_simulate_needs_feet_and_the_whole_robot():
         M.simulate(M.astronaut("talos", **ASTRONAUT_SHORT), None)
     with pytest.raises(ValueError, match="reduced"):
         M.simulate(M.stride(0.8, "locked", **M.TALOS_STRIDE), None)
+
+
+@pytest.fixture(scope="module")
+def split_jump():
+    """ANYmal's Euler jump with its first and last flight nodes split in 20 (0.5-ms nodes, under the
+    simulation's 1-ms step); one FDDP iteration: gains to pick from."""
+    from locomo.sim import model as sim_model_module
+
+    maneuver = M.jump_obstacle("anymal", **dict(M.ANYMAL_JUMP_OBSTACLE_EULER, flight_edge_substeps=20))
+    solver = solve(maneuver, max_iter=1)
+    plan = M.maneuver_plan(maneuver, solver)
+    return maneuver, solver, plan, sim_model_module.build(plan.robot_name, plan.xs[0])
+
+
+def test_substep_riccati_gives_sub_step_nodes_the_nearest_full_nodes_gains(split_jump):
+    from locomo.sim import controllers as C
+
+    _, solver, plan, sim_model = split_jump
+    K = [np.asarray(k) for k in solver.K]
+    flight = [k for k in range(len(plan.dts)) if not plan.impulse[k] and not plan.support[k]]
+    sub = [k for k in flight if plan.dts[k] < 1e-3]
+    assert len(sub) == 40 and plan.dts[sub[0]] == pytest.approx(5e-4)
+    first_full, last_full = sub[19] + 1, sub[20] - 1  # the flight's first and last 10-ms nodes
+    c = C.SubstepRiccati(plan, sim_model)
+    assert c.min_dt == 1e-3
+    assert [c.gain_node[k] for k in sub] == [first_full] * 20 + [last_full] * 20
+    assert all(np.array_equal(c.gains[k], K[c.gain_node[k]]) for k in sub)
+    assert all(c.gain_node[k] == k and np.array_equal(c.gains[k], K[k]) for k in range(len(K)) if k not in sub)
+    scaled = C.SubstepRiccati(plan, sim_model, substep_gains="scale")
+    assert np.allclose(scaled.gains[sub[0]], 0.5 * K[sub[0]], rtol=0, atol=0)
+    own = C.SubstepRiccati(plan, sim_model, substep_gains="own")
+    assert all(np.array_equal(own.gains[k], K[k]) for k in sub)
+    # a min_dt under every node: no node is a sub-step one
+    assert C.SubstepRiccati(plan, sim_model, min_dt=1e-4).gain_node == list(range(len(K)))
+
+
+def test_stance_riccati_is_the_policy_on_the_ground_and_the_joint_pd_in_flight(split_jump):
+    from locomo.sim import controllers as C
+
+    _, solver, plan, sim_model = split_jump
+    c, pd = C.MANEUVER_CONTROLLERS["riccati-stance"](plan, sim_model), C.JointPD(plan, sim_model)
+    riccati = C.SubstepRiccati(plan, sim_model)
+    assert c.name == "riccati-stance" and c.flight == "pd" and riccati.flight == "riccati"
+    state = plan.state
+    x_off = lambda t: state.integrate(plan.reference(t)[0], np.full(state.ndx, 1e-2))
+    k_flight = plan.support.index([]) + 25
+    for t in (plan.times[5] + 1e-3, plan.times[k_flight] + 1e-4, plan.duration - 0.015, plan.duration + 0.5):
+        _, k = plan.reference(t)
+        x = x_off(t)
+        on_ground = bool(plan.support[k]) and t < plan.duration
+        expected = riccati(t, x) if on_ground else pd(t, x)
+        assert np.array_equal(c(t, x), expected), t
+        if on_ground:
+            assert np.allclose(c(t, x), plan.us[k] - np.asarray(solver.K[k]) @ state.diff(plan.reference(t)[0], x))
+    hold = C.SubstepRiccati(plan, sim_model, after="hold")  # after the plan: the last node's policy
+    t = plan.duration + 0.5
+    x = x_off(t)
+    assert np.allclose(hold(t, x), plan.us[-1] - np.asarray(solver.K[-1]) @ state.diff(plan.xs[-1], x))
+
+
+@pytest.mark.parametrize("argument, value", [
+    ("substep_gains", "nearer"), ("flight", "mpc"), ("after", "fall"), ("min_dt", 0.0), ("min_dt", -1e-3),
+    ("min_dt", float("nan")), ("min_dt", "1ms"), ("min_dt", True)])
+def test_substep_riccati_bad_arguments(split_jump, argument, value):
+    from locomo.sim import controllers as C
+
+    _, _, plan, sim_model = split_jump
+    with pytest.raises(ValueError, match=argument):
+        C.SubstepRiccati(plan, sim_model, **{argument: value})
+
+
+def test_simulate_bad_controllers(split_jump):
+    maneuver, solver, _, _ = split_jump
+    with pytest.raises(ValueError, match="controller.*riccati-stance"):
+        M.simulate(maneuver, solver, "riccati-stanse")
+    with pytest.raises(TypeError, match="controller"):
+        M.simulate(maneuver, solver, 3)
+    with pytest.raises(TypeError, match="controller: the factory"):
+        M.simulate(maneuver, solver, lambda plan, sim_model: None)
+    with pytest.raises(TypeError, match="return_arrays"):
+        M.simulate(maneuver, solver, return_arrays="yes")

@@ -1094,20 +1094,9 @@ _register_jump("talos_legs_jump_obstacle", "talos_legs", TALOS_LEGS_JUMP_OBSTACL
 LANDING_FOOT_TOLERANCE = 0.05  # m: a simulated foot this close to its target (the plan's: 1 cm)
 
 
-def simulate(maneuver, solver, controller="riccati", duration=None):
-    """The plan executed in MuJoCo by locomo.sim under `controller` (a locomo.sim Plan built here: its
-    own entry points know the legged scenarios only), judged by its landing.
-
-    locomo.sim stops at its fall detector: base below half its height, tilt > 45°, or divergence. A flip
-    tilts by design, so for a maneuver that turns its base (yaw_target set) the tilt test is off while it
-    runs, and the motion is judged afterwards: `landed` when, from the touchdown on, the base stays
-    above half its height at x0 and within 45° of upright, and at the end every foot is within
-    LANDING_FOOT_TOLERANCE of its landing target (feet with no target: the plan's final positions).
-    `executes`: the simulation did not stop (fell) and the robot landed. Also `max_orientation_error_deg`:
-    the largest angle between the simulated and the planned base orientation (a flip that follows its
-    plan stays small, a failed one does not). Returns the summary's scalars and these."""
+def maneuver_plan(maneuver, solver):
+    """The solved maneuver as a locomo.sim Plan (its own entry points know the legged scenarios only)."""
     from locomo.sim import plan as sim_plan
-    from locomo.sim import run as sim_run
 
     b = maneuver.builder
     if not b.feet:
@@ -1122,16 +1111,57 @@ def simulate(maneuver, solver, controller="riccati", duration=None):
         support.append(sup)
         impulse.append(imp)
         dts.append(0.0 if imp else float(model.dt))
-    xs = [np.array(x) for x in solver.xs]
     times = np.concatenate([[0.0], np.cumsum(dts)])
-    plan = sim_plan.Plan(maneuver.name, b.robot.name, maneuver.problem, solver, xs, [np.array(u) for u in solver.us],
-                         feet, support, np.array(impulse), np.array(dts), times, b)
+    return sim_plan.Plan(maneuver.name, b.robot.name, maneuver.problem, solver, [np.array(x) for x in solver.xs],
+                         [np.array(u) for u in solver.us], feet, support, np.array(impulse), np.array(dts), times, b)
+
+
+def simulate(maneuver, solver, controller="riccati", duration=None, return_arrays=False):
+    """The plan executed in MuJoCo by locomo.sim under `controller` (a locomo.sim Plan built here: its
+    own entry points know the legged scenarios only), judged by its landing.
+
+    controller: a name of locomo.sim's controllers (open-loop, pd, riccati, mpc) or of
+    locomo.sim.controllers.MANEUVER_CONTROLLERS (riccati-substep, riccati-stance), or a factory
+    (plan, sim_model) → controller (t, x) → u.
+    locomo.sim stops at its fall detector: base below half its height, tilt > 45°, or divergence. A flip
+    tilts by design, so for a maneuver that turns its base (yaw_target set) the tilt test is off while it
+    runs, and the motion is judged afterwards: `landed` when, from the touchdown on, the base stays
+    above half its height at x0 and within 45° of upright, and at the end every foot is within
+    LANDING_FOOT_TOLERANCE of its landing target (feet with no target: the plan's final positions).
+    `executes`: the simulation did not stop (fell) and the robot landed. Also `max_orientation_error_deg`:
+    the largest angle between the simulated and the planned base orientation (a flip that follows its
+    plan stays small, a failed one does not). Returns the summary's scalars and these (with
+    return_arrays, also the simulation's arrays: (out, arrays))."""
+    from locomo.sim import controllers as sim_controllers
+    from locomo.sim import model as sim_model_module
+    from locomo.sim import run as sim_run
+
+    names = sim_run.CONTROLLER_NAMES + tuple(sim_controllers.MANEUVER_CONTROLLERS)
+    if isinstance(controller, str) and controller not in names:
+        raise ValueError(f"controller must be one of {', '.join(names)} or a factory (plan, sim_model) -> "
+                         f"controller, got {controller!r}")
+    if not isinstance(controller, str) and not callable(controller):
+        raise TypeError(f"controller must be a name ({', '.join(names)}) or a factory (plan, sim_model) -> "
+                        f"controller, got {type(controller).__name__}")
+    if not isinstance(return_arrays, bool):
+        raise TypeError(f"return_arrays must be True or False, got {return_arrays!r}")
+    b = maneuver.builder
+    plan = maneuver_plan(maneuver, solver)
+    xs, impulse, times = plan.xs, plan.impulse, plan.times
+    sim_model = sim_model_module.build(plan.robot_name, plan.xs[0])
+    if isinstance(controller, str) and controller in sim_controllers.MANEUVER_CONTROLLERS:
+        controller = sim_controllers.MANEUVER_CONTROLLERS[controller](plan, sim_model)
+    elif not isinstance(controller, str):
+        controller = controller(plan, sim_model)
+        if not callable(controller):
+            raise TypeError(f"controller: the factory returned a {type(controller).__name__}, not a controller "
+                            f"(t, x) -> u")
     flip_aware = maneuver.yaw_target is not None
     tilt = sim_run.FALL_TILT_RAD
     if flip_aware:
         sim_run.FALL_TILT_RAD = np.inf  # (a module constant: restored below)
     try:
-        arrays, summary = sim_run.simulate(plan, controller, duration)
+        arrays, summary = sim_run.simulate(plan, controller, duration, sim_model=sim_model)
     finally:
         sim_run.FALL_TILT_RAD = tilt
     out = {k: summary[k] for k in ("fell", "fell_reason", "fell_time_s", "plan_duration_s", "simulated_s",
@@ -1169,4 +1199,5 @@ def simulate(maneuver, solver, controller="riccati", duration=None):
     out["landed"] = not reasons
     out["landing_reason"] = "; ".join(reasons)
     out["executes"] = bool(out["landed"] and not summary["fell"])
-    return out
+    out["controller"] = summary["controller"]
+    return (out, arrays) if return_arrays else out
