@@ -4,6 +4,9 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.deps-stamp
+# the C++ core's SIMD: auto (AVX2+FMA when the CPU has them), avx2, or baseline (bitwise reproducible
+# results: docs/performance.md, Build)
+SIMD   ?= auto
 
 .PHONY: demo test bench build clean mutation feasibility-models browser egl sim-table fuzz test-asan
 
@@ -16,7 +19,8 @@ $(STAMP): requirements.txt
 # Editable install: rebuilding after editing one C++ file recompiles only that translation unit
 # (scikit-build-core keeps build/ between runs). Same command: `make build`.
 build: $(STAMP)
-	mkdir -p build && flock build/.lock $(PIP) install -q --no-build-isolation --no-deps -e . -Ccmake.define.CMAKE_BUILD_TYPE=Release
+	mkdir -p build && flock build/.lock $(PIP) install -q --no-build-isolation --no-deps -e . -Ccmake.define.CMAKE_BUILD_TYPE=Release \
+	  -Ccmake.define.LOCOMO_SIMD=$(SIMD)
 
 demo: build
 	$(PY) -m locomo.demo
