@@ -279,17 +279,19 @@ def test_constrained_biped_jump_is_shorter():
 
 
 def test_constrained_biped_jump_stands_under_mpc():
-    """The hop lands under constrained MPC within the effort limits and is up at least 0.5 s after the plan's
-    end. Whether it then stays up depends on the plan SolverCSQP reaches, which varies with the rounding
-    (the process's memory layout; docs/simulation.md): over 13 draws it stood in 6 (final base error
-    1.3–3.7 cm) and fell in 7, 0.66–0.9 s after the plan's end (at 1.35–1.59 s; the plan lasts 0.69 s)."""
+    """The hop lands and stands under constrained MPC within the effort limits, on a 1 s horizon
+    (mpc.BIPED_JUMP_HORIZON_S). Which plan SolverCSQP reaches varies with the rounding (the process's memory
+    layout; docs/simulation.md): on the former 0.5 s horizon 2 of 8 layouts stood within 3 cm (the plans of
+    50 and 75 SQP iterations fell at 1.36-1.59 s); on 1 s, 27 of 27 (the 4 plans of 48, 50, 59 and 75
+    iterations), 1.0-2.2 cm off."""
+    from locomo.sim import mpc
+
     plan = sim_plan.solve_scenario("talos_legs_jump", constrained=True)
+    controller = mpc.MPC(plan, sim_model.build(plan.robot_name, plan.xs[0]), 0.1)
+    assert controller.H * float(np.max(plan.dts)) >= mpc.BIPED_JUMP_HORIZON_S
     _, s = sim_run.simulate(plan, "mpc")
     assert s["max_torque_ratio"] <= 1 + 1e-9, s
-    if s["fell"]:
-        assert s["fell_time_s"] > plan.duration + 0.5, s
-    else:
-        assert s["final_base_error_m"] <= 0.04, s
+    assert not s["fell"] and s["final_base_error_m"] <= 0.03, s
 
 
 def test_solo12_trot_stands_only_under_constrained_mpc():

@@ -362,8 +362,9 @@ class BipedGait(GaitBuilder):
         plan is within the limits but under constrained MPC the robot lands with its feet pitched and
         yawed (up to 32° and 18°) and 4-6 cm off their targets, its CoM ahead of the soles, and tips
         over on its toes: in 8 runs 3 fell and 2 ended 42 and 89 cm away (docs/simulation.md). The hop
-        stands in about half the runs (6 of 13 draws of its plan, 1.3-3.7 cm from it); in the others
-        a sole lands inside its target and lifts off while standing, 0.7-0.9 s after the plan."""
+        stood in about half the runs under MPC on a 0.5 s horizon (a sole landing inside its target
+        and lifting off while standing, 0.7-0.9 s after the plan); on 1 s (mpc.BIPED_JUMP_HORIZON_S)
+        in 27 of 27, 1.0-2.2 cm from its plan."""
         if not self.constrained:
             return super().jumping(x0, jump_height, jump_length, dt, ground_knots, flying_knots,
                                    landed_knots=int(ground_knots / 2))

@@ -1,11 +1,12 @@
 """Model-predictive control: FDDP re-solved from the measured state on a receding horizon.
 
 Every `period` seconds (one node: 10 ms for the quadruped gaits) the controller takes the plan's nodes
-from the current time over `horizon` seconds (≥ 0.5 s), then standing nodes after the plan (all feet in
-contact, CoM held over the final one), warm-starts from the previous solution shifted by the nodes
-elapsed (the plan's own solution for the new nodes at the end) and runs a few FDDP iterations (a
-constrained plan: one SolverCSQP iteration, the plan's hard constraints on the window's first
-CSQP_CONSTRAINED_NODES nodes, the same nodes' soft costs and torque bounds after them). Between
+from the current time over `horizon` seconds (≥ 0.5 s; 1 s for a constrained biped jump), then
+standing nodes after the plan (all feet in contact, CoM held over the final one), warm-starts from
+the previous solution shifted by the nodes elapsed (the plan's own solution for the new nodes at the
+end) and runs a few FDDP iterations (a constrained plan: one SolverCSQP iteration, the plan's hard
+constraints on the window's first CSQP_CONSTRAINED_NODES nodes, the same nodes' soft costs and torque
+bounds after them). Between
 ticks it applies the first node's Riccati policy u₀ − K₀ (x ⊖ x₀(t)) (Crocoddyl's MPC examples; Mastalli
 et al. 2020), saturated at the effort limits (by the controller for a torque-limited or constrained
 plan, else by the actuators).
@@ -29,6 +30,12 @@ MAX_ITER = 3   # Solo12's trot falls with 2 (and with 4), stands with 3; ANYmal'
 CSQP_MAX_ITER = 1
 CSQP_CONSTRAINED_NODES = 5
 CSQP_SETTINGS = dict(eps_abs=1e-2, th_primal=0.1, termination_tolerance=0.1)
+# a constrained biped plan with a flight phase (talos_legs_jump's hop): a 1 s horizon. Under 0.5 s the hop
+# stood in 2 of 8 memory layouts (4 distinct plans of 48, 50, 59 and 75 SQP iterations: those of 50 and 75
+# fell at 1.36-1.59 s, those of 48 stood 3.2-3.6 cm off); with 1 s, 27 of 27 (the 4 plans, 1.0-2.2 cm, |tau|
+# within the limits, ticks 8-17 ms CPU median). 2 SQP iterations per tick also stood in 12 of 12, 0.4-2.4 cm;
+# 10 constrained nodes within 3 cm in 2 of 4 (the others 12-14 cm off).
+BIPED_JUMP_HORIZON_S = 1.0
 
 
 def _integrated_like(m, dt):
@@ -45,10 +52,14 @@ class MPC(Controller):
     name = "mpc"
     feedback = True   # between ticks: the first node's Riccati policy (False: its u*, held)
 
-    def __init__(self, plan, sim_model, duration, horizon=HORIZON_S, max_iter=None, constrained_nodes=None,
+    def __init__(self, plan, sim_model, duration, horizon=None, max_iter=None, constrained_nodes=None,
                  solver_settings=None):
         super().__init__(plan, sim_model)
         import locomo
+
+        if horizon is None:
+            biped_jump = plan.constrained and len(plan.feet) == 2 and any(not f for f in plan.support)
+            horizon = BIPED_JUMP_HORIZON_S if biped_jump else HORIZON_S
 
         if not (np.isfinite(duration) and duration > 0):
             raise ValueError(f"duration must be > 0 s, got {duration}")
