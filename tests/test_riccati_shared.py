@@ -32,45 +32,32 @@ def test_structured_rollout_gives_the_dense_expected_improvement(name):
     assert a.d2 == pytest.approx(b.d2, rel=1e-9)
 
 
-def sc_problem(name):
-    return scenarios.build(name, constrained=True, knots=6).problem
-
-
-def constraint_jacobian(model, x, u):
-    """The rows CSQP constrains at (x, u): the node's stack [Cx Cu], then its control bounds (r = u)."""
-    d = model.createData()
-    model.calcConstraintsDiff(d, x, u)
-    C = np.hstack([np.asarray(d.Cx), np.asarray(d.Cu)])
-    if model.has_control_bounds:
-        C = np.vstack([C, np.hstack([np.zeros((model.nu, C.shape[1] - model.nu)), np.eye(model.nu)])])
-    return C
-
-
 @pytest.mark.parametrize("name", ["anymal_trot", "talos_legs_walk"])
 def test_csqp_structured_riccati_equals_dense(name):
     """SolverCSQP's factorization (the shared Q-function plus σ I + Cᵀ diag(ρ) C) and its back-substitutions
     (the shared linear terms plus −σ dᵏ + Cᵀ w) give the same iterates with and without the structure, on
     the hard-constrained gaits (torque limits, friction cones, CoP, joint limits)."""
-    def solve(structured):
+    def solve(structured, fixed_rho=False):
         sc = scenarios.build(name, constrained=True, knots=6)
         solver = locomo.SolverCSQP(sc.problem)
         solver.use_structure = structured
+        if fixed_rho:
+            solver.rho_update_interval = solver.max_qp_iter + 1
         solver.solve(sc.init_xs, sc.init_us, 1)
         return solver
 
-    # one SQP step: its QP runs tens of ADMM iterations, each a back-substitution through the shared
+    # one SQP step: its QPs run hundreds of ADMM iterations, each a back-substitution through the shared
     # linear terms and rollout (later QPs stop where rounding decides, docs/performance.md)
     a, b = solve(True), solve(False)
     assert a.iter == b.iter == 1 and a.qp_iterations_total == b.qp_iterations_total > 10
     assert a.cost == pytest.approx(b.cost, rel=1e-9)
     assert close(a.xs, b.xs, 1e-8) and close(a.us, b.us, 1e-8)
-    assert close(a.lambdas, b.lambdas, 1e-6)
-    # the multipliers y themselves are not unique on Talos: its sole's CoP and friction rows are
-    # linearly dependent, and rounding (a few ulp, which vary between processes) moves y along the null
-    # space of Cᵀ by up to 4e-3 relative. What the KKT conditions fix is Cᵀ y (the rows' force on the
-    # stationarity): 1.2e-6 apart at worst, measured; 6e-9 on the trot, whose y agree too.
-    models = list(sc_problem(name).running_models)
-    for k, (m, ya, yb) in enumerate(zip(models, a.constraint_multipliers, b.constraint_multipliers)):
-        if ya.size:
-            C = constraint_jacobian(m, a.xs[k], a.us[k])
-            assert close([C.T @ ya], [C.T @ yb], 1e-5), k
+    # the multipliers with ρ fixed: the adaptive ρ updates are discrete decisions (a residual ratio
+    # against adaptive_rho_tolerance), which rounding can flip. On talos_legs_walk, in 3 of 8 heap
+    # layouts measured, one such flip left the adaptive runs' λ 2.8e-5 and y 4.4e-3 apart (x, u
+    # 2e-11); with ρ fixed, λ and y agree to 3e-11 in all 8.
+    a, b = solve(True, fixed_rho=True), solve(False, fixed_rho=True)
+    assert a.qp_iterations_total == b.qp_iterations_total > 10
+    assert a.cost == pytest.approx(b.cost, rel=1e-9)
+    assert close(a.xs, b.xs, 1e-8) and close(a.us, b.us, 1e-8)
+    assert close(a.lambdas, b.lambdas, 1e-7) and close(a.constraint_multipliers, b.constraint_multipliers, 1e-7)
